@@ -1,0 +1,1 @@
+"""Method side: ego-motion estimators, dynamic correction, accumulation, metrics, detection."""
