@@ -1,0 +1,364 @@
+"""Per-file VoD readers/writers: real files, sign conventions, exact round trips, malformed input."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from radsim.datasets import vod_files as vf
+from radsim.datasets.vod_files import VodFormatError
+from radsim.frame import VOD_CLASSES, Labels, Poses
+from radsim.geometry import T_from_xyz_rpy, apply_T
+from radsim.sensors.rig import VOD_P2, VOD_T_CAMERA_LIDAR, VOD_T_CAMERA_RADAR
+
+FRAMES = {"00549": 322, "01047": 352, "01201": 242}  # radar points per real frame
+
+
+def _paths(root, fid):
+    lid, rad = root / "lidar" / "training", root / "radar" / "training"
+    return {"radar": rad / "velodyne" / f"{fid}.bin", "lidar": lid / "velodyne" / f"{fid}.bin",
+            "radar_calib": rad / "calib" / f"{fid}.txt", "lidar_calib": lid / "calib" / f"{fid}.txt",
+            "pose": lid / "pose" / f"{fid}.json", "label": lid / "label_2" / f"{fid}.txt"}
+
+
+# ------------------------------------------------------------------------------------ real files
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_point_clouds(vod_example, fid):
+    p = _paths(vod_example, fid)
+    radar = vf.read_bin(p["radar"], 7)
+    assert radar.dtype == np.float32 and radar.shape == (FRAMES[fid], 7)
+    assert np.all(radar[:, 6] == 0)  # single-scan files hold time 0
+    rng = np.linalg.norm(radar[:, :3], axis=1)
+    assert 1.0 < rng.min() and rng.max() < 110.0  # vod-format.md: 1.6-100 m
+    assert np.all(np.abs(np.degrees(np.arctan2(radar[:, 1], radar[:, 0]))) <= 90.5)
+    lidar = vf.read_bin(p["lidar"], 4)
+    assert lidar.shape[1] == 4 and 160_000 < len(lidar) < 200_000
+    assert p["lidar"].stat().st_size == 16 * len(lidar)
+
+
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_calib(vod_example, fid):
+    p = _paths(vod_example, fid)
+    T_cl, P2 = vf.read_calib(p["lidar_calib"])
+    T_cr, P2r = vf.read_calib(p["radar_calib"])
+    # the rig constants are these very printed numbers, so equality is exact
+    np.testing.assert_array_equal(T_cl, VOD_T_CAMERA_LIDAR)
+    np.testing.assert_array_equal(T_cr, VOD_T_CAMERA_RADAR)
+    np.testing.assert_array_equal(P2, VOD_P2)
+    np.testing.assert_array_equal(P2r, VOD_P2)
+
+
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_pose(vod_example, fid):
+    poses = vf.read_pose(_paths(vod_example, fid)["pose"])
+    for T in (poses.T_odom_camera, poses.T_map_camera, poses.T_utm_camera):
+        R = T[:3, :3]
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-9)
+    # camera y (down) points down in odom: the z row of the camera's y axis is ~ -1
+    assert poses.T_odom_camera[2, 1] < -0.95
+    assert abs(poses.T_utm_camera[0, 3] - 5.9e5) < 1e4  # Delft, UTM zone 31U easting
+
+
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_labels(vod_example, fid):
+    p = _paths(vod_example, fid)
+    k = vf.read_labels(p["label"])
+    n_lines = len(p["label"].read_text().splitlines())
+    assert len(k) == n_lines > 10
+    assert set(k.cls) <= set(VOD_CLASSES)
+    assert np.all(k.score == 1) and np.all(k.dims > 0)
+    assert set(np.unique(k.occluded)) <= {0, 1, 2}
+    assert np.all(k.location[:, 2] > 0)  # in front of the camera
+    # rotation = -(lidar yaw) - pi/2 with lidar yaw in (-pi, pi]
+    assert np.all((k.rotation_y >= -1.5 * np.pi - 1e-9) & (k.rotation_y < 0.5 * np.pi + 1e-9))
+    # KITTI alpha = rotation - atan2(x, z), wrapped: holds to the printed precision
+    alpha = vf._wrap(k.rotation_y - np.arctan2(k.location[:, 0], k.location[:, 2]))
+    np.testing.assert_allclose(vf._wrap(alpha - k.alpha), 0, atol=1e-9)
+    # the 2D boxes are VoD's projection of the KITTI-read 3D box, clipped to 1936 x 1216;
+    # the files print ~8 significant digits, hence 1e-3 px
+    T_cl, P2 = vf.read_calib(p["lidar_calib"])
+    box = vf.project_boxes(vf.kitti_box_corners(k), P2)
+    np.testing.assert_allclose(box, k.bbox, atol=1e-3)
+
+
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_doppler_sign_and_compensation(vod_example, fid):
+    """v_r < 0 for static targets ahead; v_r - v_r_comp = -u . v_sensor with one sensor velocity."""
+    radar = vf.read_bin(_paths(vod_example, fid)["radar"], 7).astype(np.float64)
+    u = radar[:, :3] / np.linalg.norm(radar[:, :3], axis=1, keepdims=True)
+    d = radar[:, 4] - radar[:, 5]
+    v_sensor, *_ = np.linalg.lstsq(-u, d, rcond=None)
+    rms = np.sqrt(np.mean((-u @ v_sensor - d) ** 2))
+    assert rms < 0.015, rms  # vod-format.md: ~0.01 m/s; float32 storage alone is ~1e-6
+    assert v_sensor[0] > 1.0  # driving forward
+    ahead = (radar[:, 0] > 0) & (np.abs(np.arctan2(radar[:, 1], radar[:, 0])) < np.radians(30))
+    static = np.abs(radar[:, 5]) < 0.3
+    assert (ahead & static).sum() > 100
+    assert np.all(radar[ahead & static, 4] < 0)
+
+
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_labels_to_radar_frame(vod_example, fid):
+    """The radar-frame box agrees with the devkit's own reading (corners built in the lidar frame)."""
+    p = _paths(vod_example, fid)
+    k = vf.read_labels(p["label"])
+    T_cl, _ = vf.read_calib(p["lidar_calib"])
+    T_cr, _ = vf.read_calib(p["radar_calib"])
+    L = vf.kitti_to_labels(k, T_cr, T_cl)
+    np.testing.assert_array_equal(L.size, k.dims[:, ::-1])
+    # devkit (vod/visualization/helpers.py): bottom centre to lidar, yaw -(rot + pi/2) about lidar z
+    bottom_l = apply_T(np.linalg.inv(T_cl), k.location)
+    yaw_l = -(k.rotation_y + np.pi / 2)
+    front_l = bottom_l + np.column_stack([np.cos(yaw_l), np.sin(yaw_l), np.zeros(len(k))]) * k.dims[:, 2:3] / 2
+    top_l = bottom_l + np.outer(k.dims[:, 0], [0, 0, 1])
+    T_rl = np.linalg.inv(T_cr) @ T_cl
+    bottom_r, front_r, top_r = (apply_T(T_rl, x) for x in (bottom_l, front_l, top_l))
+    np.testing.assert_allclose(L.center, (bottom_r + top_r) / 2, atol=1e-9)
+    fwd = front_r - bottom_r
+    np.testing.assert_allclose(vf._wrap(np.arctan2(fwd[:, 1], fwd[:, 0]) - L.yaw), 0, atol=1e-9)
+    # radar and lidar yaw differ by VoD's ~0.35 deg mounting yaw, not zero
+    dyaw = vf._wrap(L.yaw - yaw_l)
+    assert 0.1 < np.degrees(np.abs(dyaw)).mean() < 1.0
+
+
+# ------------------------------------------------------------------------ byte-exact rewrite
+@pytest.mark.parametrize("fid", FRAMES)
+def test_real_files_rewrite_byte_for_byte(vod_example, fid, tmp_path):
+    p = _paths(vod_example, fid)
+    out = tmp_path / "x"
+    vf.write_bin(out, vf.read_bin(p["radar"], 7))
+    assert out.read_bytes() == p["radar"].read_bytes()
+    for key, flavour in (("radar_calib", "radar"), ("lidar_calib", "lidar")):
+        vf.write_calib(out, *vf.read_calib(p[key]), flavour=flavour)
+        assert out.read_bytes() == p[key].read_bytes(), key
+    vf.write_pose(out, vf.read_pose(p["pose"]))
+    assert out.read_bytes() == p["pose"].read_bytes()
+    vf.write_labels(out, vf.read_labels(p["label"]))
+    assert out.read_bytes() == p["label"].read_bytes()
+
+
+# ------------------------------------------------------------------------------- round trips
+def test_bin_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    for cols in (7, 4):
+        a = rng.normal(size=(50, cols)).astype(np.float32)
+        if cols == 7:
+            a[:, 6] = -rng.integers(0, 5, 50)
+        vf.write_bin(tmp_path / "a.bin", a)
+        b = vf.read_bin(tmp_path / "a.bin", cols)
+        np.testing.assert_array_equal(a, b)
+        assert (tmp_path / "a.bin").read_bytes() == a.astype("<f4").tobytes()
+    vf.write_bin(tmp_path / "e.bin", np.zeros((0, 7), np.float32))
+    assert vf.read_bin(tmp_path / "e.bin", 7).shape == (0, 7)
+
+
+def _random_T(rng, tilt=0.1):
+    return T_from_xyz_rpy(rng.normal(size=3), rng.uniform(-tilt, tilt, 3) + [0, 0, rng.uniform(-np.pi, np.pi)])
+
+
+def test_calib_and_pose_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    T = _random_T(rng)
+    P2 = VOD_P2 + rng.normal(size=(3, 4)) * 1e-3
+    vf.write_calib(tmp_path / "c.txt", T, P2)
+    T2, P22 = vf.read_calib(tmp_path / "c.txt")
+    np.testing.assert_array_equal(T2, T)
+    np.testing.assert_array_equal(P22, P2)
+    lines = (tmp_path / "c.txt").read_text().split("\n")
+    assert len(lines) == 8 and lines[-1] == "" and lines[2].startswith("P2: ")
+    assert lines[5].startswith("Tr_velo_to_cam: ") and "  " not in lines[5]
+    poses = Poses(_random_T(rng), _random_T(rng), _random_T(rng) + np.diag([0, 0, 0, 0.0]))
+    poses.T_utm_camera[:3, 3] += [593872.75, 5762520.9, 0.0]
+    vf.write_pose(tmp_path / "p.json", poses)
+    back = vf.read_pose(tmp_path / "p.json")
+    for a, b in zip((poses.T_odom_camera, poses.T_map_camera, poses.T_utm_camera),
+                    (back.T_odom_camera, back.T_map_camera, back.T_utm_camera)):
+        np.testing.assert_array_equal(a, b)
+    text = (tmp_path / "p.json").read_text()
+    assert not text.endswith("\n") and len(text.split("\n")) == 3
+    assert [list(json.loads(ln)) for ln in text.split("\n")] == [["odomToCamera"], ["mapToCamera"], ["UTMToCamera"]]
+
+
+def _random_labels(rng, k):
+    return Labels(cls=rng.choice(["Car", "Pedestrian", "Cyclist"], k), track_id=rng.integers(0, 100, k),
+                  center=np.column_stack([rng.uniform(3, 40, k), rng.uniform(-10, 10, k), rng.uniform(-1, 1, k)]),
+                  size=rng.uniform(0.5, 5, (k, 3)), yaw=rng.uniform(-np.pi, np.pi, k),
+                  occluded=rng.integers(0, 3, k))
+
+
+@pytest.mark.parametrize("tilted", [False, True])
+def test_labels_round_trip(tmp_path, tilted):
+    """Labels -> KITTI fields -> file -> KITTI fields -> Labels is exact to float64 rounding,
+    also for a rig whose radar and lidar are tilted 6 deg against each other."""
+    rng = np.random.default_rng(2)
+    L = _random_labels(rng, 40)
+    T_cr, T_cl = VOD_T_CAMERA_RADAR, VOD_T_CAMERA_LIDAR
+    if tilted:
+        T_cr = T_cl @ T_from_xyz_rpy([3.0, 0.1, -1.0], [0.1, -0.05, 0.3])
+    k = vf.labels_to_kitti(L, T_cr, VOD_P2, T_camera_lidar=T_cl)
+    vf.write_labels(tmp_path / "l.txt", k)
+    k2 = vf.read_labels(tmp_path / "l.txt")
+    for f in ("alpha", "bbox", "dims", "location", "rotation_y", "score", "track_id", "occluded"):
+        np.testing.assert_array_equal(getattr(k2, f), getattr(k, f), err_msg=f)
+    np.testing.assert_array_equal(k2.cls, k.cls)
+    L2 = vf.kitti_to_labels(k2, T_cr, T_cl)
+    np.testing.assert_array_equal(L2.cls, L.cls)
+    np.testing.assert_array_equal(L2.track_id, L.track_id)
+    np.testing.assert_array_equal(L2.occluded, L.occluded)
+    np.testing.assert_allclose(L2.center, L.center, atol=1e-12)
+    np.testing.assert_allclose(L2.size, L.size, atol=1e-15)
+    np.testing.assert_allclose(vf._wrap(L2.yaw - L.yaw), 0, atol=1e-12)
+    # the camera-frame heading differs from the radar one by the rig's rotation, not by zero
+    if tilted:
+        assert np.abs(vf._wrap(-(k.rotation_y + np.pi / 2) - L.yaw)).min() > 0.2
+
+
+def test_empty_labels(tmp_path):
+    k = vf.labels_to_kitti(Labels.empty(), VOD_T_CAMERA_RADAR, VOD_P2)
+    assert len(k) == 0
+    vf.write_labels(tmp_path / "l.txt", k)
+    assert (tmp_path / "l.txt").read_bytes() == b""
+    assert len(vf.read_labels(tmp_path / "l.txt")) == 0
+    assert len(vf.kitti_to_labels(vf.KittiLabels.empty(), VOD_T_CAMERA_RADAR)) == 0
+
+
+def _camera_box(location, dims_hwl=(1.5, 1.8, 4.0), ry=0.0):
+    k = vf.KittiLabels.empty()
+    k.location, k.dims, k.rotation_y = np.array([location], float), np.array([dims_hwl], float), np.array([ry])
+    return vf.kitti_box_corners(k)
+
+
+def test_2d_box_projection_and_clipping():
+    # fully visible: the box is the min/max of the projected corners
+    c = _camera_box([1.0, 1.5, 15.0])
+    uvw = c[0] @ VOD_P2[:, :3].T
+    uv = uvw[:, :2] / uvw[:, 2:]
+    np.testing.assert_allclose(vf.project_boxes(c, VOD_P2)[0], [*uv.min(0), *uv.max(0)], atol=1e-9)
+    # straddling the camera plane (car alongside): visible part reaches the left border
+    box = vf.project_boxes(_camera_box([-1.5, 1.5, 0.5], ry=np.pi / 2), VOD_P2)[0]
+    assert box[0] == 0.0 and box[2] > 0 and box[3] - box[1] > 40
+    # entirely behind the camera, or in front but beside the image: zero box (ignored by the 40 px rule)
+    assert np.all(vf.project_boxes(_camera_box([0.0, 1.5, -10.0]), VOD_P2) == 0)
+    assert np.all(vf.project_boxes(_camera_box([30.0, 1.5, 5.0]), VOD_P2) == 0)
+    # clipped to the last pixel as VoD (1935, 1215)
+    box = vf.project_boxes(_camera_box([3.0, 1.5, 4.0]), VOD_P2)[0]
+    assert box[2] == 1935.0 and box[3] == 1215.0
+
+
+# ------------------------------------------------------------------------------ atomic write
+def test_atomic_write_replaces_and_leaves_no_temp(tmp_path, monkeypatch):
+    path = tmp_path / "sub" / "f.txt"
+    vf.atomic_write(path, "old")
+    vf.atomic_write(path, b"new")
+    assert path.read_bytes() == b"new"
+
+    def boom(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError):
+        vf.atomic_write(path, "partial")
+    assert path.read_bytes() == b"new"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["f.txt"]
+
+
+# ------------------------------------------------------------------------- malformed corpus
+_CALIB = (
+    "P0: 1495.468642 0.0 961.272442 0.0 0.0 1495.468642 624.89592 0.0 0.0 0.0 1.0 0.0\n"
+    "P1: 1495.468642 0.0 961.272442 0.0 0.0 1495.468642 624.89592 0.0 0.0 0.0 1.0 0.0\n"
+    "P2: 1495.468642 0.0 961.272442 0.0 0.0 1495.468642 624.89592 0.0 0.0 0.0 1.0 0.0\n"
+    "P3: 1495.468642 0.0 961.272442 0.0 0.0 1495.468642 624.89592 0.0 0.0 0.0 1.0 0.0\n"
+    "R0_rect: 1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0\n"
+    "Tr_velo_to_cam: 0.0 -1.0 0.0 0.1 0.0 0.0 -1.0 0.2 1.0 0.0 0.0 0.3\n"
+    "Tr_imu_to_velo: \n"
+)
+_POSE = "\n".join(json.dumps({k: np.eye(4).ravel().tolist()}) for k in vf.POSE_KEYS)
+_LABEL = "Car 3 0 -1.5 100.0 200.0 300.0 400.0 1.5 1.8 4.0 1.0 1.5 15.0 -1.5 1\n"
+_radar_ok = np.zeros((3, 7), "<f4").tobytes()
+
+
+def _nan_radar():
+    a = np.zeros((3, 7), "<f4")
+    a[1, 4] = np.nan
+    return a.tobytes()
+
+
+def _lidar_as_radar():
+    a = np.ones((7, 4), "<f4")  # 112 bytes = 4 radar rows; reflectance lands in the time column
+    a[:, 3] = 0.37
+    return a.tobytes()
+
+
+MALFORMED = [
+    # (name, reader, content (None = missing file), expected words in the message)
+    ("missing.bin", lambda p: vf.read_bin(p, 7), None, "missing file"),
+    ("trunc.bin", lambda p: vf.read_bin(p, 7), _radar_ok[:-5], "truncated or wrong width"),
+    ("width.bin", lambda p: vf.read_bin(p, 4), np.zeros((3, 7), "<f4").tobytes(), "not a whole number"),
+    ("asradar.bin", lambda p: vf.read_bin(p, 7), _lidar_as_radar(), "time column"),
+    ("nan.bin", lambda p: vf.read_bin(p, 7), _nan_radar(), "NaN or inf"),
+    ("missing.txt", vf.read_calib, None, "missing file"),
+    ("short.txt", vf.read_calib, "\n".join(_CALIB.split("\n")[:6]), "6 lines, expected the 7"),
+    ("extra.txt", vf.read_calib, _CALIB + "\n", "8 lines"),
+    ("order.txt", vf.read_calib, _CALIB.replace("P2:", "P9:"), "line 3: expected 'P2:'"),
+    ("count.txt", vf.read_calib, _CALIB.replace(" 0.3\n", "\n"), "11 numbers, expected 12"),
+    ("spaces.txt", vf.read_calib, _CALIB.replace("0.0 -1.0", "0.0  -1.0"), "single spaces"),
+    ("nancal.txt", vf.read_calib, _CALIB.replace("0.1 0.0", "nan 0.0"), "NaN or inf"),
+    ("word.txt", vf.read_calib, _CALIB.replace("0.1 0.0", "abc 0.0"), "not a number"),
+    ("notrigid.txt", vf.read_calib, _CALIB.replace("0.0 -1.0 0.0 0.1", "0.0 -2.0 0.0 0.1"), "not a rotation"),
+    ("missing.json", vf.read_pose, None, "missing file"),
+    ("two.json", vf.read_pose, "\n".join(_POSE.split("\n")[:2]), "expected 3 non-empty JSON lines"),
+    ("blank.json", vf.read_pose, _POSE.replace("\n", "\n\n", 1), "empty lines break the devkit"),
+    ("notjson.json", vf.read_pose, _POSE.replace("}", "", 1), "line 1: not JSON"),
+    ("key.json", vf.read_pose, _POSE.replace("mapToCamera", "mapToCam"), "line 2: expected a JSON object"),
+    ("len.json", vf.read_pose, _POSE.replace(", 1.0]}", "]}", 1), "list of 16 numbers"),
+    ("nanpose.json", vf.read_pose, _POSE.replace("0.0", "NaN", 1), "NaN or inf"),
+    ("row.json", vf.read_pose, _POSE.replace("0.0, 0.0, 0.0, 1.0]", "0.0, 0.0, 1.0, 1.0]", 1), "last row"),
+    ("missing_l.txt", vf.read_labels, None, "missing file"),
+    ("fields.txt", vf.read_labels, _LABEL.replace(" -1.5 1\n", " -1.5\n"), "15 fields, expected 16"),
+    ("blank_l.txt", vf.read_labels, _LABEL + "\n" + _LABEL, "line 2: blank line"),
+    ("double.txt", vf.read_labels, _LABEL.replace("Car 3", "Car  3"), "single spaces"),
+    ("tid.txt", vf.read_labels, _LABEL.replace("Car 3", "Car x3"), "track id 'x3' is not an integer"),
+    ("num.txt", vf.read_labels, _LABEL.replace("1.8", "1.8.8"), "not a number"),
+    ("naninf.txt", vf.read_labels, _LABEL.replace("15.0", "inf"), "NaN or inf"),
+    ("size.txt", vf.read_labels, _LABEL.replace("1.5 1.8", "-1.5 1.8"), "must be positive"),
+    ("binary.txt", vf.read_labels, b"\xff\xfe\x00", "not UTF-8"),
+]
+
+
+@pytest.mark.parametrize("name,reader,content,problem", MALFORMED, ids=[m[0] for m in MALFORMED])
+def test_malformed_files_raise_clear_errors(tmp_path, name, reader, content, problem):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    with pytest.raises(VodFormatError) as err:
+        reader(path)
+    msg = str(err.value)
+    assert name in msg and problem in msg, msg
+    assert isinstance(err.value, ValueError) and err.value.path == path
+
+
+def test_well_formed_corpus_base_reads(tmp_path):
+    """The corpus above is built from these valid files; they must read (so each failure is the edit)."""
+    (tmp_path / "c.txt").write_text(_CALIB)
+    (tmp_path / "p.json").write_text(_POSE)
+    (tmp_path / "l.txt").write_text(_LABEL)
+    (tmp_path / "r.bin").write_bytes(_radar_ok)
+    vf.read_calib(tmp_path / "c.txt")
+    vf.read_pose(tmp_path / "p.json")
+    assert len(vf.read_labels(tmp_path / "l.txt")) == 1
+    assert vf.read_bin(tmp_path / "r.bin", 7).shape == (3, 7)
+
+
+def test_writers_refuse_bad_values(tmp_path):
+    with pytest.raises(ValueError, match="NaN"):
+        vf.write_bin(tmp_path / "a.bin", np.full((2, 7), np.nan))
+    with pytest.raises(ValueError, match="2-D"):
+        vf.write_bin(tmp_path / "a.bin", np.zeros(7))
+    k = vf.labels_to_kitti(_random_labels(np.random.default_rng(0), 2), VOD_T_CAMERA_RADAR, VOD_P2)
+    k.cls = np.array(["Car", "big truck"])
+    with pytest.raises(ValueError, match="one word"):
+        vf.write_labels(tmp_path / "l.txt", k)
+    assert not (tmp_path / "a.bin").exists() and not (tmp_path / "l.txt").exists()
