@@ -1,0 +1,88 @@
+"""EM-mG: moving average of another estimator's motions (the paper averages EM-G-Lidar over 6 frames).
+
+Translation: arithmetic mean of the window's translations. Rotation: Markley's quaternion mean
+(``scipy`` ``Rotation.mean``: the eigenvector of the largest eigenvalue of ``sum q q^T``,
+insensitive to quaternion signs). Frames whose base estimate is None are left out of every
+window; a frame whose own base estimate is None stays None (its reason kept), because averaging
+cannot tell which scan interval (77 or 154 ms) that frame spans.
+
+``centred=True`` (default, as the paper's offline smoothing) uses frames
+``k - (window-1)//2 ... k + window//2`` and needs :meth:`estimate_sequence`; ``centred=False`` is
+causal (``k - window + 1 ... k``) and also streams with :meth:`update`.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from radsim.geometry import make_T
+
+from .base import EgoEstimate, EgoEstimator
+
+
+def average_motions(Ts: list[np.ndarray]) -> np.ndarray:
+    """Mean translation and Markley mean rotation of (4, 4) motions."""
+    Ts = np.asarray(Ts, dtype=np.float64)
+    R = Rotation.from_matrix(Ts[:, :3, :3]).mean().as_matrix()
+    return make_T(R, Ts[:, :3, 3].mean(axis=0))
+
+
+class MovingAverageEgo(EgoEstimator):
+    """``em-mg-lidar``. Options: ``base`` (estimator name or instance, default "em-g-lidar"),
+    ``window`` (6), ``centred`` (True), ``base_options`` (dict for a named base)."""
+
+    def __init__(self, base="em-g-lidar", window: int = 6, centred: bool = True,
+                 base_options: dict | None = None) -> None:
+        from . import make_estimator
+
+        if window < 1:
+            raise ValueError("window must be >= 1")
+        self.base = make_estimator(base, **(base_options or {})) if isinstance(base, str) else base
+        self.name = "em-mg-" + getattr(self.base, "name", "base").removeprefix("em-g-").removeprefix("em-")
+        self.window = window
+        self.centred = centred
+        self.causal = not centred
+        super().__init__()
+
+    def reset(self) -> None:
+        super().reset()
+        self.base.reset()
+        self._recent = deque(maxlen=self.window)
+
+    def window_bounds(self, k: int, n: int) -> tuple[int, int]:
+        if self.centred:
+            return max(0, k - (self.window - 1) // 2), min(n, k + self.window // 2 + 1)
+        return max(0, k - self.window + 1), k + 1
+
+    def _smooth(self, own: EgoEstimate, window: list[EgoEstimate]) -> EgoEstimate:
+        if not own.ok:
+            return own
+        good = [e.T_cur_prev for e in window if e.ok]
+        return EgoEstimate(average_motions(good), None, own.velocity,
+                           {"n_averaged": len(good), "base": own.T_cur_prev})
+
+    def update(self, obs) -> EgoEstimate:
+        if self.centred:
+            raise RuntimeError("centred em-mg needs future frames: use estimate_sequence(), or centred=False")
+        est = self.base.update(obs)
+        if est.reason == "first frame":
+            self._recent.clear()
+        self._recent.append(est)
+        return self._smooth(est, list(self._recent))
+
+    def estimate_sequence(self, observations) -> list[EgoEstimate]:
+        self.reset()
+        base = self.base.estimate_sequence(observations)
+        return self.smooth_sequence(base, [getattr(o, "sequence", 0) for o in observations])
+
+    def smooth_sequence(self, base: list[EgoEstimate], sequences=None) -> list[EgoEstimate]:
+        """Smooth precomputed base estimates (windows never cross a sequence boundary)."""
+        sequences = np.zeros(len(base), int) if sequences is None else np.asarray(sequences)
+        out = []
+        for k, own in enumerate(base):
+            lo, hi = self.window_bounds(k, len(base))
+            window = [base[i] for i in range(lo, hi) if sequences[i] == sequences[k]]
+            out.append(self._smooth(own, window))
+        return out
