@@ -6,6 +6,11 @@ insensitive to quaternion signs). Frames whose base estimate is None are left ou
 window; a frame whose own base estimate is None stays None (its reason kept), because averaging
 cannot tell which scan interval (77 or 154 ms) that frame spans.
 
+Timing: the average is taken over the base's motions between delivery ticks (a named base is
+built with ``retime=False``); where capture stamps are exposed the averaged motion is then
+rescaled to this frame's radar interval (``retime=True``). Averaging already-retimed motions
+would mix 77 and 154 ms intervals.
+
 ``centred=True`` (default, as the paper's offline smoothing) uses frames
 ``k - (window-1)//2 ... k + window//2`` and needs :meth:`estimate_sequence`; ``centred=False`` is
 causal (``k - window + 1 ... k``) and also streams with :meth:`update`.
@@ -19,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from radsim.geometry import make_T
 
-from .base import EgoEstimate, EgoEstimator
+from .base import EgoEstimate, EgoEstimator, as_observation, retime_factor, scale_motion
 
 
 def average_motions(Ts: list[np.ndarray]) -> np.ndarray:
@@ -31,15 +36,18 @@ def average_motions(Ts: list[np.ndarray]) -> np.ndarray:
 
 class MovingAverageEgo(EgoEstimator):
     """``em-mg-lidar``. Options: ``base`` (estimator name or instance, default "em-g-lidar"),
-    ``window`` (6), ``centred`` (True), ``base_options`` (dict for a named base)."""
+    ``window`` (6), ``centred`` (True), ``retime`` (True), ``base_options`` (dict for a named base)."""
 
-    def __init__(self, base="em-g-lidar", window: int = 6, centred: bool = True,
+    def __init__(self, base="em-g-lidar", window: int = 6, centred: bool = True, retime: bool = True,
                  base_options: dict | None = None) -> None:
         from . import make_estimator
 
         if window < 1:
             raise ValueError("window must be >= 1")
-        self.base = make_estimator(base, **(base_options or {})) if isinstance(base, str) else base
+        if isinstance(base, str):
+            base = make_estimator(base, **{"retime": False, **(base_options or {})})
+        self.base = base
+        self.retime = retime
         self.name = "em-mg-" + getattr(self.base, "name", "base").removeprefix("em-g-").removeprefix("em-")
         self.window = window
         self.centred = centred
@@ -56,33 +64,47 @@ class MovingAverageEgo(EgoEstimator):
             return max(0, k - (self.window - 1) // 2), min(n, k + self.window // 2 + 1)
         return max(0, k - self.window + 1), k + 1
 
-    def _smooth(self, own: EgoEstimate, window: list[EgoEstimate]) -> EgoEstimate:
+    def _smooth(self, own: EgoEstimate, window: list[EgoEstimate], factor: float | None) -> EgoEstimate:
         if not own.ok:
             return own
         good = [e.T_cur_prev for e in window if e.ok]
-        return EgoEstimate(average_motions(good), None, own.velocity,
-                           {"n_averaged": len(good), "base": own.T_cur_prev})
+        T = average_motions(good)
+        if factor is not None and self.retime:
+            T = scale_motion(T, factor)
+        return EgoEstimate(T, None, own.velocity,
+                           {"n_averaged": len(good), "base": own.T_cur_prev, "retime_factor": factor})
+
+    @staticmethod
+    def _factor(prev, cur):
+        if prev is None or not hasattr(cur, "radar_timestamp"):
+            return None
+        return retime_factor(prev, cur)
 
     def update(self, obs) -> EgoEstimate:
         if self.centred:
             raise RuntimeError("centred em-mg needs future frames: use estimate_sequence(), or centred=False")
+        obs = as_observation(obs)
         est = self.base.update(obs)
         if est.reason == "first frame":
             self._recent.clear()
         self._recent.append(est)
-        return self._smooth(est, list(self._recent))
+        prev, self._prev = self._prev, obs
+        return self._smooth(est, list(self._recent), self._factor(prev, obs))
 
     def estimate_sequence(self, observations) -> list[EgoEstimate]:
         self.reset()
+        observations = [as_observation(o) for o in observations]
         base = self.base.estimate_sequence(observations)
-        return self.smooth_sequence(base, [getattr(o, "sequence", 0) for o in observations])
+        return self.smooth_sequence(base, observations)
 
-    def smooth_sequence(self, base: list[EgoEstimate], sequences=None) -> list[EgoEstimate]:
+    def smooth_sequence(self, base: list[EgoEstimate], observations=None) -> list[EgoEstimate]:
         """Smooth precomputed base estimates (windows never cross a sequence boundary)."""
-        sequences = np.zeros(len(base), int) if sequences is None else np.asarray(sequences)
+        obs = [None] * len(base) if observations is None else list(observations)
+        seq = np.array([getattr(o, "sequence", 0) for o in obs])
         out = []
         for k, own in enumerate(base):
             lo, hi = self.window_bounds(k, len(base))
-            window = [base[i] for i in range(lo, hi) if sequences[i] == sequences[k]]
-            out.append(self._smooth(own, window))
+            window = [base[i] for i in range(lo, hi) if seq[i] == seq[k]]
+            factor = self._factor(obs[k - 1], obs[k]) if k > 0 and obs[k] is not None else None
+            out.append(self._smooth(own, window, factor))
         return out
