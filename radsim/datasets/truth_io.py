@@ -1,0 +1,120 @@
+"""The exact-truth sidecar of simulated datasets: ``DIR/ground_truth/NNNNN.npz``.
+
+One ``.npz`` (a zip of ``.npy`` arrays, readable with ``np.load(path, allow_pickle=False)``) per
+frame, holding every field of :class:`radsim.frame.Truth` under the same name, with the
+:class:`radsim.frame.ObjectStates` flattened as ``objects_<field>`` (``objects_track_id``,
+``objects_cls``, ``objects_size``, ``objects_T_world_object``, ``objects_velocity``,
+``objects_angular_velocity``). Scalars are 0-d float64 arrays, class names fixed-width unicode
+(``<U``), never object arrays, so loading can never unpickle (run) anything. ``truth_version``
+is the layout version.
+
+The zip is written by hand with a fixed member date and order, so the same truth always gives the
+same bytes (``np.savez`` stamps the current time into the zip).
+"""
+from __future__ import annotations
+
+import dataclasses
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..frame import ObjectStates, Truth
+from .vod_files import VodFormatError, atomic_write
+
+TRUTH_VERSION = 1
+_OBJ = "objects_"
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip can hold; fixed for identical bytes
+
+
+def _fields(cls) -> list[dataclasses.Field]:
+    return list(dataclasses.fields(cls))
+
+
+def truth_to_arrays(truth: Truth) -> dict[str, np.ndarray]:
+    """The sidecar's arrays, in a fixed order (Truth fields, then ``objects_*``)."""
+    out: dict[str, np.ndarray] = {"truth_version": np.array(TRUTH_VERSION, np.int64)}
+    for f in _fields(Truth):
+        if f.name == "objects":
+            continue
+        out[f.name] = _as_array(getattr(truth, f.name), f.name)
+    for f in _fields(ObjectStates):
+        value = getattr(truth.objects, f.name)
+        out[_OBJ + f.name] = (np.asarray(value).astype(str) if f.name == "cls"
+                              else _as_array(value, _OBJ + f.name))
+    return out
+
+
+def _as_array(value, name: str) -> np.ndarray:
+    a = np.asarray(value)
+    if a.dtype == object:
+        raise TypeError(f"truth field {name!r} is an object array; the sidecar stores plain arrays only")
+    return a if a.flags.c_contiguous else a.copy(order="C")  # (ascontiguousarray makes 0-d 1-d)
+
+
+def save_truth(path, truth: Truth) -> None:
+    """Write the sidecar atomically (deflated zip of ``.npy``; same truth, same bytes)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, arr in truth_to_arrays(truth).items():
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, arr, allow_pickle=False)
+    atomic_write(path, buf.getvalue())
+
+
+def _required(cls) -> list[str]:
+    return [f.name for f in _fields(cls)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+
+
+def load_truth(path) -> Truth:
+    """Read a sidecar written by :func:`save_truth` (``allow_pickle=False``: nothing is executed).
+
+    Raises :class:`~radsim.datasets.vod_files.VodFormatError` naming the file for a missing file,
+    a file that is not an ``.npz``, missing keys, or per-point arrays of inconsistent length.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise VodFormatError(path, "missing file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise VodFormatError(path, f"not a readable .npz truth sidecar ({e})") from None
+    want = [n for n in _required(Truth) if n != "objects"] + [_OBJ + n for n in _required(ObjectStates)]
+    missing = [k for k in want if k not in arrays]
+    if missing:
+        raise VodFormatError(path, f"missing keys {', '.join(missing)} (is this a radsim truth sidecar?)")
+    version = int(arrays.get("truth_version", -1))
+    if version != TRUTH_VERSION:
+        raise VodFormatError(path, f"truth_version {version}, this radsim reads {TRUTH_VERSION}")
+
+    def value(name: str, field_type: str):
+        a = arrays[name]
+        return float(a) if a.ndim == 0 and field_type in ("float", float) else a
+
+    objects = ObjectStates(**{f.name: (arrays[_OBJ + f.name].astype(str) if f.name == "cls"
+                                       else arrays[_OBJ + f.name])
+                              for f in _fields(ObjectStates) if _OBJ + f.name in arrays})
+    kwargs = {f.name: value(f.name, f.type) for f in _fields(Truth)
+              if f.name != "objects" and f.name in arrays}
+    truth = Truth(objects=objects, **kwargs)
+    _check_lengths(path, truth)
+    return truth
+
+
+def _check_lengths(path, truth: Truth) -> None:
+    n = len(truth.radar_instance)
+    for name in ("radar_true_xyz", "radar_body_xyz"):
+        if getattr(truth, name).shape != (n, 3):
+            raise VodFormatError(path, f"{name} has shape {getattr(truth, name).shape}, expected ({n}, 3) "
+                                       "to match radar_instance")
+    k = len(truth.objects.track_id)
+    for f in _fields(ObjectStates):
+        a = getattr(truth.objects, f.name)
+        if len(a) != k:
+            raise VodFormatError(path, f"{_OBJ}{f.name} has {len(a)} rows, objects_track_id has {k}")
