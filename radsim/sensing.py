@@ -1,0 +1,185 @@
+"""The scene as sensors see it: one ray caster over a scenario, and the exact kinematics of hits.
+
+:class:`SceneSensor` builds the caster once per sequence (static scene once, actors moved per
+cast), looks up each hit's material, part and object, and computes the exact velocity of every
+hit point from rigid-body kinematics, plus the micro-motion of wheels and legs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import apply_T, inv_T, xyz_from_spherical
+from .raycast import TriangleScene, make_caster
+from .scenario.meshes import PART_LEG_LEFT, PART_LEG_RIGHT, PART_WHEEL
+from .scenario.world import Scenario
+from .sensors.returns import RadarReturns
+
+LEG_SWING_RAD = 0.35  # pendulum amplitude of a leg about the hip (walking, ~20 deg)
+
+
+@dataclass
+class SceneHits:
+    """Hits of one cast (only the rays that hit), world frame."""
+
+    ray: np.ndarray  # (H,) index of the ray
+    point: np.ndarray  # (H, 3)
+    distance: np.ndarray  # (H,)
+    normal: np.ndarray  # (H, 3) unit, facing the ray
+    object_index: np.ndarray  # (H,)
+    actor: np.ndarray  # (H,) -1 for static
+    material: np.ndarray  # (H,)
+    velocity: np.ndarray  # (H, 3) rigid-body velocity of the hit point
+    micro_velocity: np.ndarray  # (H, 3) extra velocity of spinning wheels / swinging legs
+    body_point: np.ndarray  # (H, 3) hit in its object's frame (world frame for unlabelled static)
+
+
+class SceneSensor:
+    """Casts rays into a scenario at a given time and returns :class:`SceneHits`."""
+
+    def __init__(self, scenario: Scenario, backend: str = "embree"):
+        self.scenario = sc = scenario
+        actors = [(a.mesh.vertices, a.mesh.faces, int(obj)) for a, obj in zip(sc.actors, sc.actor_object)]
+        self.caster = make_caster(TriangleScene(sc.static_vertices, sc.static_faces, sc.static_face_object,
+                                                actors), backend=backend)
+        # per-face lookups over "static faces, then each actor's faces"
+        offsets = np.cumsum([0, len(sc.static_faces)] + [len(a.mesh.faces) for a in sc.actors])
+        self._face_offset = offsets[:-1]  # [static, actor 0, actor 1, ...]
+        self._material = np.concatenate([sc.static_face_material] + [a.mesh.material for a in sc.actors])
+        self._part = np.concatenate([np.zeros(len(sc.static_faces), np.int64)] + [a.mesh.part for a in sc.actors])
+        self._wheel = np.concatenate([np.full(len(sc.static_faces), -1, np.int64)] + [a.mesh.wheel for a in sc.actors])
+        self._wheel_radius = np.array([a.mesh.wheel_radius for a in sc.actors] + [1.0])
+        self._stride = np.array([a.stride for a in sc.actors] + [0.0])
+        self._hip = np.array([_hip_height(a.mesh) for a in sc.actors] + [0.0])
+        W = max([len(a.mesh.wheel_centers) for a in sc.actors] + [1])
+        self._wheel_centers = np.zeros((len(sc.actors) + 1, W, 3))
+        for i, a in enumerate(sc.actors):
+            self._wheel_centers[i, :len(a.mesh.wheel_centers)] = a.mesh.wheel_centers
+        self._time = None
+        self._actor_state = None
+
+    def actor_state(self, t: float):
+        """Actor states at ``t`` (cached: the lidar and radar of one frame reuse them)."""
+        if self._time != t:
+            self._actor_state = self.scenario.actor_states(t)
+            self._time = t
+            self.caster.set_actor_poses(self._actor_state[0])
+        return self._actor_state
+
+    def cast(self, t: float, origins: np.ndarray, directions: np.ndarray, max_range: float = np.inf,
+             kinematics: bool = True) -> SceneHits:
+        """Cast world-frame rays with the actors posed at time ``t``."""
+        T_act, v_act, w_act, speed, station = self.actor_state(t)
+        hits = self.caster.cast(origins, directions, max_range=max_range)
+        ray = np.flatnonzero(hits.hit)
+        d = directions[ray] if directions.ndim == 2 else directions
+        o = origins[ray] if np.ndim(origins) == 2 else np.asarray(origins)
+        dist = hits.distance[ray]
+        point = o + dist[:, None] * d
+        actor = hits.actor[ray]
+        gface = self._face_offset[actor + 1] + hits.face[ray]
+        obj = hits.object_index[ray]
+        H = len(ray)
+        vel = np.zeros((H, 3))
+        micro = np.zeros((H, 3))
+        body = point.copy()
+        objects = self.scenario.objects
+        labelled_static = (actor < 0) & (objects.track_id[obj] >= 0)
+        if labelled_static.any():
+            body[labelled_static] = apply_T(inv_T(objects.T_world_object[obj[labelled_static]]), point[labelled_static])
+        on_actor = actor >= 0
+        if kinematics and on_actor.any():
+            a = actor[on_actor]
+            Ta = T_act[a]
+            rel = point[on_actor] - Ta[:, :3, 3]
+            vel[on_actor] = v_act[a] + np.cross(w_act[a], rel)
+            body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
+            micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], speed[a], station[a])
+        elif on_actor.any():
+            a = actor[on_actor]
+            Ta = T_act[a]
+            body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], point[on_actor] - Ta[:, :3, 3])
+        return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
+
+    def _micro(self, a, Ta, body, gface, speed, station):
+        """World-frame extra velocity of wheel and leg hits, from the actor's own motion."""
+        part = self._part[gface]
+        out_body = np.zeros_like(body)
+        wheel = part == PART_WHEEL
+        if wheel.any():
+            # rolling without slip: spin (speed / r) about the body y axis; contact point at rest
+            wi = self._wheel[gface[wheel]]
+            c = self._wheel_centers[a[wheel], wi]
+            spin = speed[wheel] / self._wheel_radius[a[wheel]]
+            rel = body[wheel] - c
+            out_body[wheel] = np.cross(np.column_stack([np.zeros_like(spin), spin, np.zeros_like(spin)]), rel)
+        leg = (part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)
+        if leg.any():
+            stride = self._stride[a[leg]]
+            ok = stride > 0
+            phase_rate = np.where(ok, 2 * np.pi * speed[leg] / np.where(ok, stride, 1.0), 0.0)
+            phase = np.where(ok, 2 * np.pi * station[leg] / np.where(ok, stride, 1.0), 0.0)
+            phase = phase + np.where(part[leg] == PART_LEG_RIGHT, np.pi, 0.0)
+            swing_rate = LEG_SWING_RAD * np.cos(phase) * phase_rate  # d/dt of the leg angle
+            below_hip = np.clip(self._hip[a[leg]] - body[leg, 2], 0.0, None)
+            out_body[leg, 0] = swing_rate * below_hip
+        return np.einsum("nij,nj->ni", Ta[:, :3, :3], out_body)
+
+
+@dataclass
+class RadarRays:
+    """The grid of rays cast from the radar (finer than its resolution cells, covering its FoV)."""
+
+    az_fov_deg: float = 60.0  # half width
+    el_fov_deg: float = 15.0
+    az_step_deg: float = 0.5
+    el_step_deg: float = 1.0
+    max_range_m: float = 150.0
+
+    def validate(self):
+        if not (0 < self.az_fov_deg <= 90 and 0 < self.el_fov_deg < 90):
+            raise ValueError(f"RadarRays: fov must be in (0, 90] deg, got {self.az_fov_deg}, {self.el_fov_deg}")
+        if not (0 < self.az_step_deg <= 5 and 0 < self.el_step_deg <= 5 and self.max_range_m > 0):
+            raise ValueError("RadarRays: steps must be in (0, 5] deg and max_range_m > 0")
+
+    def directions(self) -> np.ndarray:
+        """(R, 3) unit directions in the radar frame."""
+        az = np.deg2rad(np.arange(-self.az_fov_deg, self.az_fov_deg + 1e-9, self.az_step_deg))
+        el = np.deg2rad(np.arange(-self.el_fov_deg, self.el_fov_deg + 1e-9, self.el_step_deg))
+        A, E = np.meshgrid(az, el, indexing="ij")
+        return xyz_from_spherical(np.ones(A.size), A.ravel(), E.ravel())
+
+
+def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_radar_world: np.ndarray,
+                  rays: RadarRays, directions: np.ndarray) -> RadarReturns:
+    """Exact returns of the radar at capture time ``t``; ``v_radar_world`` is the radar's own
+    velocity (ego velocity plus the ego's angular velocity times the lever arm)."""
+    R = T_world_radar[:3, :3]
+    origin = T_world_radar[:3, 3]
+    hits = sensor.cast(t, origin, directions @ R.T, max_range=rays.max_range_m)
+    u = directions[hits.ray] @ R.T  # world-frame unit line of sight
+    v_r = np.einsum("ij,ij->i", hits.velocity - v_radar_world, u)
+    micro = np.einsum("ij,ij->i", hits.micro_velocity, u)
+    objects = sensor.scenario.objects
+    return RadarReturns(
+        xyz=(hits.point - origin) @ R,
+        v_r=v_r,
+        instance=sensor.scenario.instance_of_object[hits.object_index],
+        object_index=hits.object_index,
+        material=hits.material,
+        cos_incidence=np.abs(np.einsum("ij,ij->i", hits.normal, u)),
+        normal=hits.normal @ R,
+        body_xyz=hits.body_point,
+        cls=objects.cls[hits.object_index],
+        micro_v_r=micro,
+        ray_az_step=np.deg2rad(rays.az_step_deg),
+        ray_el_step=np.deg2rad(rays.el_step_deg),
+    )
+
+
+def _hip_height(mesh) -> float:
+    legs = (mesh.part == PART_LEG_LEFT) | (mesh.part == PART_LEG_RIGHT)
+    if not legs.any():
+        return 0.0
+    return float(mesh.vertices[np.unique(mesh.faces[legs])][:, 2].max())

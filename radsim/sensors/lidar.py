@@ -1,0 +1,73 @@
+"""A 64-beam spinning lidar (HDL-64E S3-like), deskewed to one capture instant per sweep.
+
+Output is VoD's lidar columns (x, y, z, reflectance) in the lidar frame, float32. Reflectance is
+on VoD's 0-255 scale: a Lambertian model ``255 * albedo(material) * cos(incidence)`` with a
+multiplicative noise, clipped to [1, 255]. Range noise is Gaussian.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import xyz_from_spherical
+
+# HDL-64E S3: upper block +2.0 .. -8.33 deg (1/3 deg apart), lower block -8.83 .. -24.33 deg (1/2 deg)
+HDL64_ELEVATIONS_DEG = tuple(np.concatenate([np.linspace(2.0, -8.33, 32), np.linspace(-8.83, -24.33, 32)]).round(4))
+
+# Diffuse albedo per Material code (road, sidewalk, concrete, glass, metal, vegetation, human, bicycle):
+# typical 905 nm reflectivities (asphalt ~0.1, concrete ~0.3, painted metal ~0.5, glass low).
+LIDAR_ALBEDO = np.array([0.12, 0.2, 0.35, 0.08, 0.5, 0.3, 0.25, 0.4])
+
+
+@dataclass
+class LidarConfig:
+    """HDL-64-like defaults; every field may be overridden."""
+
+    elevations_deg: tuple[float, ...] = field(default_factory=lambda: HDL64_ELEVATIONS_DEG)
+    azimuth_step_deg: float = 0.35  # 1029 columns -> ~65.9k rays
+    min_range_m: float = 1.0
+    max_range_m: float = 120.0
+    range_noise_m: float = 0.02  # HDL-64E S3 spec: < 2 cm (1 sigma)
+    reflectance_noise: float = 0.05  # relative (1 sigma)
+
+    def validate(self):
+        if not (0 < self.azimuth_step_deg <= 10):
+            raise ValueError(f"LidarConfig.azimuth_step_deg must be in (0, 10], got {self.azimuth_step_deg}")
+        if len(self.elevations_deg) == 0 or any(abs(e) >= 90 for e in self.elevations_deg):
+            raise ValueError("LidarConfig.elevations_deg must be a non-empty list of angles in (-90, 90)")
+        if not (0 <= self.min_range_m < self.max_range_m):
+            raise ValueError(f"LidarConfig: need 0 <= min_range_m < max_range_m, got {self.min_range_m}, "
+                             f"{self.max_range_m}")
+        if self.range_noise_m < 0 or self.reflectance_noise < 0:
+            raise ValueError("LidarConfig: noise levels must be >= 0")
+
+
+class LidarModel:
+    """Ray directions of one sweep (lidar frame) and the measurement model."""
+
+    def __init__(self, config: LidarConfig | None = None):
+        self.config = config or LidarConfig()
+        self.config.validate()
+        el = np.deg2rad(np.asarray(self.config.elevations_deg, dtype=np.float64))
+        n_az = int(round(360.0 / self.config.azimuth_step_deg))
+        az = np.arange(n_az) * (2 * np.pi / n_az) - np.pi
+        A, E = np.meshgrid(az, el, indexing="ij")  # column-major like a spinning sensor
+        self.directions = xyz_from_spherical(np.ones(A.size), A.ravel(), E.ravel())  # (R, 3)
+
+    def __len__(self) -> int:
+        return len(self.directions)
+
+    def measure(self, distance, cos_incidence, material, rng: np.random.Generator):
+        """Noisy points (M, 4) float32 in the lidar frame and the mask of rays that returned."""
+        c = self.config
+        valid = np.isfinite(distance) & (distance >= c.min_range_m) & (distance <= c.max_range_m)
+        d = distance[valid]
+        noisy = d + rng.normal(0.0, c.range_noise_m, d.shape) if c.range_noise_m else d
+        refl = 255.0 * LIDAR_ALBEDO[material[valid]] * cos_incidence[valid]
+        if c.reflectance_noise:
+            refl = refl * (1.0 + c.reflectance_noise * rng.standard_normal(d.shape))
+        out = np.empty((len(d), 4), dtype=np.float32)
+        out[:, :3] = self.directions[valid] * noisy[:, None]
+        out[:, 3] = np.clip(refl, 1.0, 255.0)
+        return out, valid

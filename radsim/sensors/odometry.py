@@ -1,0 +1,86 @@
+"""Odometry as VoD gives it: camera poses in the odom, map and UTM frames, with a noise model.
+
+Noise: the reported ego pose is ``T_true @ exp(drift_j + white_j)`` (6-vector in the ego frame:
+translation m, rotation vector rad); ``drift`` is a random walk (sigma grows with the square
+root of time), ``white`` is independent per frame. The radar velocity that the radar uses for
+``v_r_compensated`` comes from the same odometry (wheel speed + IMU), with white noise.
+The noise of a whole sequence is drawn once from the sequence's own seed, so any frame can be
+regenerated alone (a few floats per frame, not per point).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..frame import Poses
+from ..geometry import T_from_vec6, make_T, T_from_xyz_rpy
+
+ODOMETRY_SENSOR_CODE = 3
+
+
+@dataclass
+class OdometryConfig:
+    white_trans_m: float = 0.01  # per-frame jitter of the reported position (1 sigma per axis)
+    white_rot_deg: float = 0.03
+    drift_trans_m_per_sqrt_s: float = 0.01  # random walk: 1 cm after 1 s, 4.5 cm after 20 s
+    drift_rot_deg_per_sqrt_s: float = 0.01
+    velocity_noise_mps: float = 0.02  # sensor-velocity noise used for v_r_compensated
+    # odom -> map -> UTM offsets, shaped like VoD's (Delft): map ~1 km away, UTM zone 31
+    T_map_odom: np.ndarray = field(default_factory=lambda: T_from_xyz_rpy([-750.0, 1020.0, 0.0], [0, 0, 0.4636]))
+    T_utm_map: np.ndarray = field(default_factory=lambda: T_from_xyz_rpy([594300.0, 5761800.0, 0.0], [0, 0, 0.0195]))
+
+    @classmethod
+    def preset(cls, name: str) -> "OdometryConfig":
+        if name == "default":
+            return cls()
+        if name == "none":
+            return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+        raise ValueError(f"unknown odometry preset {name!r}; choose 'default' or 'none' (or pass an OdometryConfig)")
+
+    def validate(self):
+        vals = (self.white_trans_m, self.white_rot_deg, self.drift_trans_m_per_sqrt_s,
+                self.drift_rot_deg_per_sqrt_s, self.velocity_noise_mps)
+        if any(v < 0 for v in vals):
+            raise ValueError(f"OdometryConfig: noise levels must be >= 0, got {vals}")
+
+
+class Odometry:
+    """Noisy odometry of one sequence of ``n_frames`` frames ``dt`` apart."""
+
+    def __init__(self, config: OdometryConfig, seed: int, sequence: int, n_frames: int, dt: float):
+        config.validate()
+        self.config = config
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, ODOMETRY_SENSOR_CODE)))
+        c = config
+        sig_drift = np.array([c.drift_trans_m_per_sqrt_s] * 3 + [np.deg2rad(c.drift_rot_deg_per_sqrt_s)] * 3)
+        sig_white = np.array([c.white_trans_m] * 3 + [np.deg2rad(c.white_rot_deg)] * 3)
+        # planar vehicle: vertical drift and roll/pitch drift are 10x smaller than in-plane drift
+        planar = np.array([1.0, 1.0, 0.1, 0.1, 0.1, 1.0])
+        steps = rng.standard_normal((n_frames, 6)) * sig_drift * planar * np.sqrt(dt)
+        self._drift = np.cumsum(steps, axis=0)
+        self._white = rng.standard_normal((n_frames, 6)) * sig_white
+        self._vel = rng.standard_normal((n_frames, 3)) * c.velocity_noise_mps
+        self.n_frames = n_frames
+
+    def _check(self, j):
+        if not 0 <= j < self.n_frames:
+            raise IndexError(f"odometry has {self.n_frames} frames, asked for frame {j}")
+
+    def ego_pose(self, j: int, T_world_ego_true: np.ndarray) -> np.ndarray:
+        """Reported ego pose (world = odom frame) of frame ``j``."""
+        self._check(j)
+        return T_world_ego_true @ T_from_vec6(self._drift[j] + self._white[j])
+
+    def poses(self, j: int, T_world_ego_true: np.ndarray, T_ego_camera: np.ndarray) -> Poses:
+        T_odom_camera = self.ego_pose(j, T_world_ego_true) @ T_ego_camera
+        T_map_camera = self.config.T_map_odom @ T_odom_camera
+        return Poses(T_odom_camera, T_map_camera, self.config.T_utm_map @ T_map_camera)
+
+    def radar_velocity(self, j: int, v_true: np.ndarray) -> np.ndarray:
+        """The radar-frame sensor velocity that the system uses for compensation."""
+        self._check(j)
+        return np.asarray(v_true, dtype=np.float64) + self._vel[j]
+
+
+__all__ = ["Odometry", "OdometryConfig", "make_T"]

@@ -1,0 +1,256 @@
+"""The simulator: a scenario, a sensor rig and a clock, turned into a sequence of frames.
+
+::
+
+    from radsim import Simulator
+    sim = Simulator("urban", seed=0)          # preset name or a Scenario; options as keywords
+    len(sim); frame = sim.frame(7)            # random access == the 8th frame of iteration
+    for frame in sim: ...
+
+Each frame is generated alone from ``(seed, sequence, sensor, index)`` random streams, so random
+access equals iteration, any frame can be regenerated alone, and memory does not grow with the
+length of the sequence. One delivered frame (VoD timing):
+
+* radar: the native scan nearest the 10 Hz delivery tick (``Clock``), cast at its exact capture
+  time, turned into detections by the radar model; ``v_r_compensated`` uses the odometry's
+  sensor velocity, as a real system would;
+* lidar: one deskewed sweep at the lidar time;
+* odometry poses at the pose time (delivery tick by default), with the odometry noise model;
+* labels of the objects in the annotated area, boxed at the lidar time;
+* the exact :class:`~radsim.frame.Truth` at the radar capture (and lidar) time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, is_dataclass
+
+import numpy as np
+
+from .frame import Frame, Observation, Truth
+from .geometry import apply_T, inv_T
+from .scenario import Scenario, make_scenario
+from .sensing import RadarRays, SceneSensor, radar_returns
+from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
+from .sensors.lidar import LidarConfig, LidarModel
+from .sensors.odometry import Odometry, OdometryConfig
+from .sensors.rig import SensorRig
+from .sensors.timing import Clock, TimingConfig
+
+LIDAR_SENSOR_CODE = 1
+RADAR_SENSOR_CODE = 2
+
+
+def sensor_rng(seed: int, sequence: int, sensor: int, index: int) -> np.random.Generator:
+    """The random stream of one (sequence, sensor, frame or scan): independent of every other."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, sensor, index)))
+
+
+def _config_dict(obj):
+    if is_dataclass(obj):
+        return {k: _config_dict(v) for k, v in asdict(obj).items()}
+    if isinstance(obj, dict):
+        return {k: _config_dict(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (tuple, list)):
+        return [_config_dict(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return obj
+
+
+class Simulator:
+    """Frames of one simulated sequence.
+
+    Args:
+        scenario: preset name (``"straight"``, ``"urban"``, ``"intersection"``) or a Scenario.
+        seed: seeds the scenario (placements, actors) and every sensor's noise.
+        sequence: index of this sequence in a dataset (splits the random streams).
+        frames: number of delivered frames (default: the scenario's duration at 10 Hz).
+        lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
+        radar: radar preset name (``"vod"``, ``"ideal"``), a ``RadarConfig`` or a ``RadarModel``.
+        timing: ``TimingConfig`` or dict of its fields (13 Hz capture, 10 Hz delivery by default).
+        odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
+        labels: ``LabelConfig`` or dict (label noise knobs, off by default).
+        lidar_config: ``LidarConfig`` or dict (beams, azimuth step, noise).
+        radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from).
+        raycaster: ``"embree"`` (default) or ``"pybullet"``.
+        rig: a ``SensorRig`` (VoD extrinsics by default).
+        **scenario_options: passed to the preset (e.g. ``speed_kmh`` for ``straight``).
+    """
+
+    def __init__(self, scenario: str | Scenario = "urban", seed: int = 0, sequence: int = 0,
+                 frames: int | None = None, lidar: bool = True, radar="vod", timing=None, odometry="default",
+                 labels=None, lidar_config=None, radar_rays=None, raycaster: str = "embree",
+                 rig: SensorRig | None = None, **scenario_options):
+        if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
+            raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
+        self.seed, self.sequence = int(seed), int(sequence)
+        _single_threaded_blas()
+        self.timing = _as(TimingConfig, timing, "timing")
+        self.clock = Clock(self.timing, self.seed, self.sequence)
+        if frames is not None and (int(frames) != frames or frames < 1):
+            raise ValueError(f"frames must be a positive integer, got {frames!r}")
+        if isinstance(scenario, Scenario):
+            if scenario_options:
+                raise ValueError("scenario options only apply to a preset name, not to a Scenario object")
+            self.scenario = scenario
+        else:
+            if frames is not None and "duration" not in scenario_options:
+                scenario_options["duration"] = (frames - 1) / self.timing.lidar_rate_hz + 0.5
+            self.scenario = make_scenario(scenario, self.seed + 1000 * self.sequence, **scenario_options)
+        n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
+        self.n_frames = n_max if frames is None else int(frames)
+        if self.n_frames > n_max:
+            raise ValueError(f"frames={frames} exceeds the scenario's {n_max} frames "
+                             f"(duration {self.scenario.duration} s); pass a longer duration")
+        self.rig = rig or SensorRig()
+        self.lidar_enabled = bool(lidar)
+        self.lidar = LidarModel(_as(LidarConfig, lidar_config, "lidar_config"))
+        self.radar_rays = _as(RadarRays, radar_rays, "radar_rays")
+        self.radar_rays.validate()
+        self._radar_dirs = self.radar_rays.directions()
+        self.radar_model = _radar_model(radar)
+        odo = OdometryConfig.preset(odometry) if isinstance(odometry, str) else _as(OdometryConfig, odometry, "odometry")
+        self.odometry = Odometry(odo, self.seed, self.sequence, self.n_frames, 1.0 / self.timing.lidar_rate_hz)
+        self.label_config = _as(LabelConfig, labels, "labels")
+        self.label_config.validate()
+        self.sensor = SceneSensor(self.scenario, backend=raycaster)
+        self.config = _config_dict({
+            "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
+            "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
+            "odometry": odo, "labels": self.label_config, "lidar_config": self.lidar.config,
+            "radar_rays": self.radar_rays, "radar": getattr(self.radar_model, "config", str(radar)),
+            "raycaster": raycaster, "scenario_options": scenario_options,
+            "rig": {"T_ego_lidar": self.rig.T_ego_lidar, "T_camera_lidar": self.rig.T_camera_lidar,
+                    "T_camera_radar": self.rig.T_camera_radar, "P2": self.rig.P2},
+        })
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __iter__(self):
+        for j in range(self.n_frames):
+            yield self.frame(j)
+
+    def __getitem__(self, j: int) -> Frame:
+        return self.frame(j)
+
+    # --- one frame --------------------------------------------------------------------------
+    def frame(self, j: int) -> Frame:
+        """Delivered frame ``j`` (0-based), generated alone."""
+        if int(j) != j or not 0 <= j < self.n_frames:
+            raise IndexError(f"frame index {j!r} out of range 0..{self.n_frames - 1}")
+        j = int(j)
+        radar, rtruth = self.radar_scan(j)
+        lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
+        rig = self.rig
+        t_pose = self.clock.pose_time(j)
+        poses = self.odometry.poses(j, self.scenario.ego.state(t_pose).T_world_body[0], rig.T_ego_camera)
+        t_lidar, T_world_lidar = ltruth[0], ltruth[1]
+        objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
+        labels = make_labels(objects_l, T_world_lidar, inv_T(rig.T_camera_lidar) @ rig.T_camera_radar,
+                             rig.T_camera_lidar, self.label_config,
+                             sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j))
+        obs = Observation(self.sequence, j, self.clock.delivery_time(j), radar, lidar, labels, rig.calibration,
+                          poses, self.clock.radar_timestamp(j))
+        truth = Truth(lidar_time=t_lidar, T_world_lidar=T_world_lidar,
+                      lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64), **rtruth)
+        return Frame(obs, truth)
+
+    def radar_scan(self, j: int):
+        """Radar columns (N, 7) of frame ``j`` and its truth fields."""
+        rig = self.rig
+        k = self.clock.radar_scan(j)
+        t = self.clock.capture_time(k)
+        ego = self.scenario.ego.state(t)
+        T_world_ego = ego.T_world_body[0]
+        T_world_radar = T_world_ego @ rig.T_ego_radar
+        lever = T_world_radar[:3, 3] - T_world_ego[:3, 3]
+        v_radar_world = ego.velocity[0] + np.cross(ego.angular_velocity[0], lever)
+        R = T_world_radar[:3, :3]
+        v_radar = R.T @ v_radar_world
+        w_radar = R.T @ ego.angular_velocity[0]
+        ret = radar_returns(self.sensor, t, T_world_radar, v_radar_world, self.radar_rays, self._radar_dirs)
+        det = self.radar_model.detect(ret, sensor_rng(self.seed, self.sequence, RADAR_SENSOR_CODE, k),
+                                      self.scenario.planes, T_world_radar)
+        xyz = det.xyz
+        rng_ = np.linalg.norm(xyz, axis=1)
+        u = np.divide(xyz, rng_[:, None], out=np.zeros_like(xyz), where=rng_[:, None] > 0)
+        v_comp = det.v_r + u @ self.odometry.radar_velocity(j, v_radar)
+        cols = np.column_stack([xyz, det.rcs_dbsm, det.v_r, v_comp, np.zeros(len(xyz))]).astype(np.float32)
+        objects = self.scenario.object_states(t, self.sensor.actor_state(t))
+        truth = dict(radar_capture_time=t, T_world_radar=T_world_radar, radar_velocity=v_radar,
+                     radar_angular_velocity=w_radar, radar_instance=np.asarray(det.instance, np.int64),
+                     radar_true_xyz=det.true_xyz, radar_body_xyz=det.body_xyz, objects=objects,
+                     T_world_ego=T_world_ego)
+        return cols, truth
+
+    def _lidar_pose(self, j: int):
+        t = self.clock.lidar_time(j)
+        return t, self.scenario.ego.state(t).T_world_body[0] @ self.rig.T_ego_lidar
+
+    def lidar_sweep(self, j: int):
+        """Lidar columns (M, 4) of frame ``j`` and (time, T_world_lidar, instance)."""
+        t, T_world_lidar = self._lidar_pose(j)
+        R = T_world_lidar[:3, :3]
+        dirs_world = self.lidar.directions @ R.T
+        hits = self.sensor.cast(t, T_world_lidar[:3, 3], dirs_world, max_range=self.lidar.config.max_range_m,
+                                kinematics=False)
+        n = len(self.lidar)
+        dist = np.full(n, np.inf)
+        dist[hits.ray] = hits.distance
+        cos_inc = np.zeros(n)
+        cos_inc[hits.ray] = np.abs(np.einsum("ij,ij->i", hits.normal, dirs_world[hits.ray]))
+        mat = np.zeros(n, np.int64)
+        mat[hits.ray] = hits.material
+        inst = np.full(n, -1, np.int64)
+        inst[hits.ray] = self.scenario.instance_of_object[hits.object_index]
+        points, valid = self.lidar.measure(dist, cos_inc, mat,
+                                           sensor_rng(self.seed, self.sequence, LIDAR_SENSOR_CODE, j))
+        return points, (t, T_world_lidar, inst[valid])
+
+
+def _single_threaded_blas():
+    """Limit BLAS to one thread for this process.
+
+    The simulator's matrix products are tiny (N x 3 by 3 x 3); with a multi-threaded OpenBLAS they
+    stall behind Embree's worker threads on a 2-core machine (measured: 32 ms instead of 0.3 ms
+    for a 65k x 3 product). One BLAS thread is never slower for these shapes. This is process-wide,
+    so it is done once, on the first Simulator.
+    """
+    global _BLAS_LIMITED
+    if not _BLAS_LIMITED:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1, user_api="blas")
+        _BLAS_LIMITED = True
+
+
+_BLAS_LIMITED = False
+
+
+def _as(cls, value, name):
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        try:
+            return cls(**value)
+        except TypeError as err:
+            raise ValueError(f"{name}: {err}; allowed keys: {', '.join(cls.__dataclass_fields__)}") from None
+    raise ValueError(f"{name} must be a {cls.__name__} or a dict of its fields, got {type(value).__name__}")
+
+
+def _radar_model(radar):
+    from .sensors.radar import RadarConfig, RadarModel
+
+    if isinstance(radar, RadarModel):
+        return radar
+    if isinstance(radar, (str, RadarConfig)):
+        return RadarModel(radar)
+    raise ValueError(f"radar must be a preset name, a RadarConfig or a RadarModel, got {type(radar).__name__}")
+
+
+__all__ = ["Simulator", "sensor_rng", "apply_T"]
