@@ -16,3 +16,16 @@ def __getattr__(name):  # lazy: importing radsim.frame must stay cheap
 
         return Simulator
     raise AttributeError(f"module 'radsim' has no attribute {name!r}")
+
+
+def _register_envs():
+    import gymnasium
+
+    for env_id, scenario in (("radsim/Urban-v0", "urban"), ("radsim/Straight-v0", "straight"),
+                             ("radsim/Intersection-v0", "intersection")):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point="radsim.env:RadarEgoMotionEnv",
+                               kwargs={"scenario": scenario})
+
+
+_register_envs()
