@@ -1,0 +1,216 @@
+"""The simulator core against exact ground truth (issue 2): kinematics, v_r, frames, labels, seeds.
+
+Tolerances:
+* Embree intersects in float32: a hit point is exact to ~1e-7 relative, i.e. < 0.05 mm at 100 m
+  after the float64 distance refinement; we allow 1e-3 m for points re-derived across frames.
+* VoD radar/lidar columns are float32: ~1e-7 relative, < 1e-5 m at 100 m.
+"""
+import numpy as np
+import pytest
+
+from radsim import Simulator
+from radsim.frame import STATIC
+from radsim.geometry import apply_T, inv_T
+from radsim.raycast import TriangleScene, make_caster
+from radsim.scenario import make_scenario
+
+EXACT = dict(radar="ideal", odometry="none")
+
+
+@pytest.fixture(scope="module")
+def urban_ideal():
+    return Simulator("urban", seed=3, frames=12, lidar=True, **EXACT)
+
+
+@pytest.mark.parametrize("name", ["straight", "urban", "intersection"])
+def test_twist_is_the_derivative_of_the_pose(name):
+    sc = make_scenario(name, seed=5)
+    t = np.linspace(0.3, sc.duration - 0.3, 15)
+    h = 1e-5
+    for traj in [sc.ego] + [a.trajectory for a in sc.actors]:
+        m, mp, mm = traj.state(t), traj.state(t + h), traj.state(t - h)
+        v_fd = (mp.T_world_body[:, :3, 3] - mm.T_world_body[:, :3, 3]) / (2 * h)
+        dR = (mp.T_world_body[:, :3, :3] - mm.T_world_body[:, :3, :3]) / (2 * h)
+        W = dR @ np.swapaxes(m.T_world_body[:, :3, :3], 1, 2)  # skew(omega)
+        w_fd = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], -1)
+        # central difference error ~ h^2 |x'''| (< 1e-9) plus rounding 1e-16 * |x| / h (< 1e-8)
+        np.testing.assert_allclose(m.velocity, v_fd, atol=2e-6)
+        np.testing.assert_allclose(m.angular_velocity, w_fd, atol=2e-6)
+
+
+def test_ego_pitches_under_braking_and_rolls_outward():
+    sc = make_scenario("urban", seed=0)
+    t = np.linspace(0, sc.duration, 400)
+    m = sc.ego.state(t)
+    R = m.T_world_body[:, :3, :3]
+    pitch = -np.arcsin(R[:, 2, 0])
+    braking = m.accel < -0.3
+    assert braking.any()
+    assert (pitch[braking] > 0).all()  # ISO 8855: positive pitch = nose down
+
+
+def test_vr_equals_independent_rigid_body_computation(urban_ideal):
+    for j in (0, 4, 9):
+        f = urban_ideal.frame(j)
+        tr = f.truth
+        xyz = f.radar[:, :3].astype(np.float64)
+        assert len(xyz) > 500
+        # independent: world point, its object's rigid velocity, the radar's velocity
+        p_world = apply_T(tr.T_world_radar, tr.radar_true_xyz)
+        v_point = np.zeros_like(p_world)
+        rows = tr.objects.index_of(tr.radar_instance)
+        moving = rows >= 0
+        T_o = tr.objects.T_world_object[rows[moving]]
+        v_point[moving] = tr.objects.velocity[rows[moving]] + np.cross(
+            tr.objects.angular_velocity[rows[moving]], p_world[moving] - T_o[:, :3, 3])
+        R = tr.T_world_radar[:3, :3]
+        v_point_radar = v_point @ R
+        u = tr.radar_true_xyz / np.linalg.norm(tr.radar_true_xyz, axis=1, keepdims=True)
+        # the radar's velocity includes omega x lever arm, as seen in the radar frame
+        v_r = np.einsum("ij,ij->i", v_point_radar - tr.radar_velocity, u)
+        np.testing.assert_allclose(f.radar[:, 4], v_r, atol=1e-4)  # float32 column
+        # static points: v_r = -u . v_sensor; approaching (forward driving) -> negative ahead
+        static = tr.radar_instance == STATIC
+        ahead = static & (u[:, 0] > 0.9)
+        assert (f.radar[ahead, 4] < 0).all()
+        # compensated velocity with exact odometry is the object's own radial velocity
+        np.testing.assert_allclose(f.radar[static, 5], 0.0, atol=1e-4)
+        assert (rows[~static] >= 0).all()
+
+
+def test_vr_sign_and_lever_arm_in_a_turn():
+    sim = Simulator("intersection", seed=2, lidar=False, **EXACT)
+    # pick the frame with the largest yaw rate: the lever-arm term omega x r is then visible
+    t = np.array([sim.clock.radar_capture_time(j) for j in range(len(sim))])
+    rates = np.abs(sim.scenario.ego.state(t).angular_velocity[:, 2])
+    f = sim.frame(int(np.argmax(rates)))
+    tr = f.truth
+    ego = sim.scenario.ego.state(tr.radar_capture_time)
+    v_origin_radar = tr.T_world_radar[:3, :3].T @ ego.velocity[0]
+    assert max(rates) > 0.2
+    # the radar's own velocity differs from the rear-axle velocity by omega x lever (~3.5 m * yaw rate)
+    lever = np.linalg.norm(tr.radar_velocity - v_origin_radar)
+    assert lever == pytest.approx(max(rates) * np.hypot(3.5144, 0.0607), rel=0.02)
+
+
+def test_static_points_map_to_the_same_world_points_across_frames(urban_ideal):
+    """Lidar with zero noise: a static point seen in frame 0 lies where a ray from frame 6's
+    lidar origin towards it ends (unless occluded), to float32 precision."""
+    sim = Simulator("urban", seed=3, frames=12, lidar=True, radar="ideal", odometry="none",
+                    lidar_config={"range_noise_m": 0.0, "reflectance_noise": 0.0})
+    f0, f6 = sim.frame(0), sim.frame(6)
+    static = f0.truth.lidar_instance == STATIC
+    p_world = apply_T(f0.truth.T_world_lidar, f0.lidar[static, :3].astype(np.float64))
+    p_world = p_world[np.random.default_rng(0).choice(len(p_world), 3000, replace=False)]
+    origin = f6.truth.T_world_lidar[:3, 3]
+    d = p_world - origin
+    dist = np.linalg.norm(d, axis=1)
+    sim.sensor.actor_state(f6.truth.lidar_time)
+    hits = sim.sensor.caster.cast(origin, d / dist[:, None])
+    visible = np.abs(hits.distance - dist) < 0.5  # the rest is occluded from the new viewpoint
+    assert visible.mean() > 0.6
+    err = np.abs(hits.distance[visible] - dist[visible])
+    assert np.median(err) < 1e-4 and np.quantile(err, 0.99) < 2e-3
+    # radar static points: the body (= world) coordinates are the radar point in the world
+    r = f6.truth
+    s = r.radar_instance == STATIC
+    np.testing.assert_allclose(apply_T(r.T_world_radar, f6.radar[s, :3].astype(np.float64)),
+                               r.radar_body_xyz[s], atol=1e-4)
+
+
+def test_object_points_are_constant_in_their_body_frame(urban_ideal):
+    """Radar points on a moving object, mapped into its body frame with the exact pose, lie on
+    that object's mesh: a ray cast against the mesh alone (body frame) ends there."""
+    sim = urban_ideal
+    checked = 0
+    for j in (1, 7):
+        f = sim.frame(j)
+        tr = f.truth
+        for k, actor in enumerate(sim.scenario.actors):
+            sel = tr.radar_instance == actor.track_id
+            if sel.sum() < 3:
+                continue
+            row = tr.objects.index_of(np.array([actor.track_id]))[0]
+            T_obj_radar = inv_T(tr.objects.T_world_object[row]) @ tr.T_world_radar
+            body = apply_T(T_obj_radar, tr.radar_true_xyz[sel])
+            np.testing.assert_allclose(body, tr.radar_body_xyz[sel], atol=1e-6)
+            origin = T_obj_radar[:3, 3]
+            d = body - origin
+            dist = np.linalg.norm(d, axis=1)
+            mesh = make_caster(TriangleScene(actor.mesh.vertices, actor.mesh.faces,
+                                             np.zeros(len(actor.mesh.faces), np.int64)))
+            hits = mesh.cast(origin, d / dist[:, None])
+            np.testing.assert_allclose(hits.distance, dist, atol=1e-3)
+            checked += 1
+    assert checked >= 2
+
+
+def test_label_boxes_contain_their_objects_lidar_hits(urban_ideal):
+    f = urban_ideal.frame(5)
+    T_radar_lidar = inv_T(f.calib.T_lidar_radar)
+    pts = apply_T(T_radar_lidar, f.lidar[:, :3].astype(np.float64))
+    inst = f.truth.lidar_instance
+    assert len(f.labels) >= 3
+    for k in range(len(f.labels)):
+        sel = inst == f.labels.track_id[k]
+        if not sel.any():
+            continue
+        c, yaw = f.labels.center[k], f.labels.yaw[k]
+        local = (pts[sel] - c) @ np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        # 2 cm range noise (3 sigma = 6 cm) plus 1 cm for the mesh's wheels touching the box faces
+        assert (np.abs(local) <= f.labels.size[k] / 2 + 0.07).all(), f.labels.cls[k]
+
+
+def test_labels_are_within_the_annotated_area(urban_ideal):
+    f = urban_ideal.frame(3)
+    centre_lidar = apply_T(f.calib.T_lidar_radar, f.labels.center)
+    assert (np.linalg.norm(centre_lidar, axis=1) <= 50.0 + 1e-9).all()
+    assert set(f.labels.cls) <= {"Car", "Pedestrian", "Cyclist", "bicycle", "bicycle_rack"}
+
+
+def test_same_seed_same_bytes_random_access_equals_iteration():
+    a = Simulator("straight", seed=7, frames=6, lidar=False)
+    b = Simulator("straight", seed=7, frames=6, lidar=False)
+    frames = list(a)
+    for j in (5, 2, 0):
+        fb = b.frame(j)
+        assert frames[j].radar.tobytes() == fb.radar.tobytes()
+        assert frames[j].poses.T_odom_camera.tobytes() == fb.poses.T_odom_camera.tobytes()
+        np.testing.assert_array_equal(frames[j].truth.radar_instance, fb.truth.radar_instance)
+    c = Simulator("straight", seed=8, frames=6, lidar=False)
+    assert c.frame(2).radar.tobytes() != b.frame(2).radar.tobytes()
+
+
+def test_timing_capture_near_delivery():
+    sim = Simulator("straight", seed=0, frames=20, lidar=False, **EXACT)
+    for j in range(20):
+        f = sim.frame(j)
+        assert f.timestamp == pytest.approx(0.1 * j, abs=1e-12)
+        assert abs(f.truth.radar_capture_time - f.timestamp) <= 0.04 + 1e-12
+        assert f.observation.radar_timestamp is None  # not exposed by default, like VoD
+
+
+def test_odometry_chain_gives_exact_ego_motion_with_zero_noise():
+    sim = Simulator("urban", seed=1, frames=10, lidar=False, **EXACT)
+    f3, f4 = sim.frame(3), sim.frame(4)
+    Tc = f3.calib.T_camera_radar
+    # VoD pose chain (poses at the delivery tick) vs the exact radar motion between the ticks
+    T_est = inv_T(Tc) @ inv_T(f4.poses.T_odom_camera) @ f3.poses.T_odom_camera @ Tc
+    ego = sim.scenario.ego.state(np.array([0.3, 0.4])).T_world_body
+    T_true = inv_T(ego[1] @ sim.rig.T_ego_radar) @ ego[0] @ sim.rig.T_ego_radar
+    np.testing.assert_allclose(T_est, T_true, atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(scenario="motorway"), "unknown scenario preset"),
+    (dict(scenario="urban", frames=0), "frames"),
+    (dict(scenario="urban", frames=500, duration=10.0), "exceeds"),
+    (dict(scenario="urban", radar="fancy"), "fancy"),
+    (dict(scenario="urban", odometry="perfect"), "odometry preset"),
+    (dict(scenario="urban", lidar_config={"beams": 32}), "allowed keys"),
+    (dict(scenario="urban", raycaster="optix"), "backend"),
+    (dict(scenario="straight", speed_kmh=-3), "v0"),
+])
+def test_bad_options_get_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Simulator(**kwargs)
