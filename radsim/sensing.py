@@ -58,19 +58,27 @@ class SceneSensor:
             self._wheel_centers[i, :len(a.mesh.wheel_centers)] = a.mesh.wheel_centers
         self._time = None
         self._actor_state = None
+        self._caster_time = None
 
     def actor_state(self, t: float):
-        """Actor states at ``t`` (cached: the lidar and radar of one frame reuse them)."""
+        """Actor states at ``t`` (cached: the lidar, radar and labels of one frame reuse them)."""
         if self._time != t:
             self._actor_state = self.scenario.actor_states(t)
             self._time = t
-            self.caster.set_actor_poses(self._actor_state[0])
         return self._actor_state
+
+    def pose_actors(self, t: float):
+        """Move the caster's actors to time ``t`` (only when it changed)."""
+        state = self.actor_state(t)
+        if self._caster_time != t:
+            self.caster.set_actor_poses(state[0])
+            self._caster_time = t
+        return state
 
     def cast(self, t: float, origins: np.ndarray, directions: np.ndarray, max_range: float = np.inf,
              kinematics: bool = True) -> SceneHits:
         """Cast world-frame rays with the actors posed at time ``t``."""
-        T_act, v_act, w_act, speed, station = self.actor_state(t)
+        T_act, v_act, w_act, speed, station = self.pose_actors(t)
         hits = self.caster.cast(origins, directions, max_range=max_range)
         ray = np.flatnonzero(hits.hit)
         d = directions[ray] if directions.ndim == 2 else directions

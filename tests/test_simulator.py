@@ -105,7 +105,7 @@ def test_static_points_map_to_the_same_world_points_across_frames(urban_ideal):
     origin = f6.truth.T_world_lidar[:3, 3]
     d = p_world - origin
     dist = np.linalg.norm(d, axis=1)
-    sim.sensor.actor_state(f6.truth.lidar_time)
+    sim.sensor.pose_actors(f6.truth.lidar_time)
     hits = sim.sensor.caster.cast(origin, d / dist[:, None])
     visible = np.abs(hits.distance - dist) < 0.5  # the rest is occluded from the new viewpoint
     assert visible.mean() > 0.6
