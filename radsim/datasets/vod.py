@@ -19,7 +19,8 @@ Conventions of the frames it yields:
   starts where the frame number jumps by more than one or the odometry camera position jumps by
   more than ``pose_jump`` (5 m; 10 Hz frames of a car move < 3 m).
 - ``Observation.timestamp``: VoD publishes no timestamps, so real frames get ``index * 0.1`` s (the
-  10 Hz frame rate); simulated trees store each sequence's delivery times in ``radsim.json``.
+  10 Hz frame rate); simulated trees store each sequence's delivery times (and, when the
+  simulator exposes it, the radar's own stamp, ``Observation.radar_timestamp``) in ``radsim.json``.
 - Labels are converted to the radar frame (:func:`~radsim.datasets.vod_files.kitti_to_labels`).
   VoD withholds the labels of its test frames (``label_2`` has fewer files than the sensor folders):
   a frame without a label file gets empty labels and ``has_labels(i)`` is False, so "not
@@ -57,6 +58,7 @@ class Sequence:
     sequence: int
     indices: list[int]
     timestamps: list[float]
+    radar_timestamps: list[float | None] | None = None
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -173,8 +175,12 @@ class VodDataset:
                 raise VodFormatError(path, f"sequence {seq}: {len(stamps)} timestamps for frames {first}..{last}")
             idx = np.flatnonzero((number >= first) & (number <= last))
             covered[idx] = True
+            radar = s.get("radar_timestamps")
+            if radar is not None and len(radar) != len(stamps):
+                raise VodFormatError(path, f"sequence {seq}: {len(radar)} radar_timestamps for {len(stamps)} frames")
             if len(idx):
-                clips.append(Sequence(seq, idx.tolist(), [stamps[n - first] for n in number[idx]]))
+                clips.append(Sequence(seq, idx.tolist(), [stamps[n - first] for n in number[idx]],
+                                      None if radar is None else [radar[n - first] for n in number[idx]]))
         if not covered.all():
             raise VodFormatError(path, f"frame {self.frame_ids[int(np.argmin(covered))]} lies in no sequence")
         return clips
@@ -233,13 +239,15 @@ class VodDataset:
         i %= len(self)
         self.sequences()
         clip, j = self._where[i]
+        clip_ = self._clips[clip]
         fid = self.frame_ids[i]
         calib = self.calibration(i)
         obs = Observation(
-            sequence=self._clips[clip].sequence, index=j, timestamp=self._clips[clip].timestamps[j],
+            sequence=clip_.sequence, index=j, timestamp=clip_.timestamps[j],
             radar=vf.read_bin(self._path("radar", fid), vf.RADAR_WIDTH),
             lidar=vf.read_bin(self._path("lidar", fid), vf.LIDAR_WIDTH) if self.lidar else None,
-            labels=self.labels(i, calib), calib=calib, poses=self._poses(fid), frame_id=fid)
+            labels=self.labels(i, calib), calib=calib, poses=self._poses(fid), frame_id=fid,
+            radar_timestamp=None if clip_.radar_timestamps is None else clip_.radar_timestamps[j])
         truth = load_truth(self._path("truth", fid)) if fid in self._with_truth else None
         return Frame(obs, truth)
 
