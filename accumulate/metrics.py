@@ -9,7 +9,11 @@ distance (sCD) on static lidar points of consecutive frames.
   ``STATIC`` where truth exists, else points outside every labelled box grown by 0.2 m (the paper's
   box margin; labels only cover the camera view, so unlabelled movers remain on real data). Points
   within ``[min_range, max_range] = [3, 50] m`` (the ego vehicle's own returns out; VoD's labelled
-  range). Each direction queries a fixed random subset (``query_points``) against the full other
+  range), ground removed: points less than ``ground_clearance`` (0.3 m) above the ground height,
+  taken as the 5th percentile of z within 20 m (:func:`accumulate.ego.gicp.above_ground`). The ground must go: a scanning lidar's rings lie at
+  fixed ranges in the sensor frame on flat ground, so ground points match better with *no* motion
+  than with the true one (on ``straight``, 0.048 m for identity vs 0.082 m for the exact motion
+  with the ground kept). Each direction queries a fixed random subset (``query_points``) against the full other
   cloud: an unbiased estimate of the mean at a fraction of the cost.
 
 Note what sCD measures: lidar sweeps are 100 ms apart, so the motion that minimises sCD is the
@@ -21,6 +25,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from radsim.frame import STATIC, Labels
+
+from .ego.gicp import above_ground
 from radsim.geometry import apply_T, inv_T, relative_pose_error
 
 
@@ -43,8 +49,8 @@ def points_in_boxes(xyz: np.ndarray, labels: Labels, margin: float = 0.0) -> np.
 
 
 def static_lidar_points(obs, truth=None, min_range: float = 3.0, max_range: float = 50.0,
-                        box_margin: float = 0.2) -> np.ndarray:
-    """Static lidar points of one frame (lidar frame, float64 xyz)."""
+                        box_margin: float = 0.2, ground_clearance: float | None = 0.3) -> np.ndarray:
+    """Static, non-ground lidar points of one frame (lidar frame, float64 xyz)."""
     if obs.lidar is None:
         return np.zeros((0, 3))
     xyz = np.asarray(obs.lidar[:, :3], dtype=np.float64)
@@ -54,7 +60,8 @@ def static_lidar_points(obs, truth=None, min_range: float = 3.0, max_range: floa
         in_radar = apply_T(inv_T(obs.calib.T_lidar_radar), xyz)
         static = ~points_in_boxes(in_radar, obs.labels, box_margin)
     r = np.linalg.norm(xyz, axis=1)
-    return xyz[static & (r >= min_range) & (r <= max_range)]
+    keep = static & (r >= min_range) & (r <= max_range)
+    return above_ground(xyz[keep], ground_clearance)
 
 
 def symmetric_chamfer(a: np.ndarray, b: np.ndarray) -> float:

@@ -79,14 +79,29 @@ def scale_motion(T: np.ndarray, factor: float) -> np.ndarray:
     return RigidTransform.from_exp_coords(xi * factor).as_matrix()
 
 
+def se3_exp(rotvec: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """SE(3) exponential of one twist (closed form; same as ``RigidTransform.from_exp_coords``)."""
+    th2 = float(rotvec @ rotvec)
+    K = np.array([[0.0, -rotvec[2], rotvec[1]], [rotvec[2], 0.0, -rotvec[0]], [-rotvec[1], rotvec[0], 0.0]])
+    K2 = K @ K
+    if th2 < 1e-12:  # Taylor: error O(theta^4)
+        a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    else:
+        th = np.sqrt(th2)
+        a, b, c = np.sin(th) / th, (1.0 - np.cos(th)) / th2, (th - np.sin(th)) / (th2 * th)
+    T = np.eye(4)
+    T[:3, :3] = np.eye(3) + a * K + b * K2
+    T[:3, 3] = (np.eye(3) + b * K + c * K2) @ rho
+    return T
+
+
 def motion_from_twist(v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
     """``T_cur_prev`` of a sensor moving with a constant body twist for ``dt`` seconds.
 
     ``v`` (m/s) and ``w`` (rad/s) are the sensor's linear and angular velocity in its own frame.
     Its pose after ``dt`` in the old frame is ``T_prev_cur = exp(dt [w, v])``; we return the inverse.
     """
-    xi = np.concatenate([np.asarray(w, float), np.asarray(v, float)]) * dt
-    return inv_T(RigidTransform.from_exp_coords(xi).as_matrix())
+    return inv_T(se3_exp(np.asarray(w, float) * dt, np.asarray(v, float) * dt))
 
 
 def sensor_in_vehicle(T_ego_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

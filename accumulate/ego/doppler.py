@@ -100,7 +100,8 @@ def fit_radar_velocity(xyz: np.ndarray, v_r: np.ndarray, model: str = "3d", thre
             return VelocityFit(None, f"too few static points ({n_in} of {n})", inliers=inliers)
         Hi = H[inl]
         HtH = Hi.T @ Hi
-        if np.linalg.cond(HtH) > max_cond:
+        eig = np.linalg.eigvalsh(HtH)  # symmetric: cond = max / min eigenvalue
+        if not eig[0] > 0 or eig[-1] / eig[0] > max_cond:
             return VelocityFit(None, "ill-conditioned geometry", inliers=inliers)
         params = np.linalg.solve(HtH, Hi.T @ b[inl])
         new = np.abs(H @ params - b) < threshold

@@ -14,6 +14,8 @@ Which labelled objects are static is decided without truth, in two steps:
 The fit solves ``R c_prev + t = c_cur`` (``Rotation.align_vectors`` on centred points,
 ``t = mean_cur - R mean_prev``); None when fewer than three objects remain or when they are
 (nearly) collinear (second singular value of the centred points under ``min_spread`` m).
+Labels are boxed at the delivery tick (the lidar sweep), so the fit is the radar's motion between
+ticks; with exposed capture stamps (``retime=True``) it is rescaled to the capture interval.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from radsim.geometry import apply_T, make_T
 
-from .base import EgoEstimate, EgoEstimator
+from .base import EgoEstimate, EgoEstimator, retime_factor, scale_motion
 from .pose import PoseEgo
 
 STATIC_CLASSES = ("bicycle_rack", "bicycle", "human_depiction", "Car", "truck", "vehicle_other",
@@ -46,16 +48,17 @@ def spread(points: np.ndarray) -> float:
 
 
 class StaticObjectEgo(EgoEstimator):
-    """``em-so``. Options: ``classes``, ``gate`` (m), ``min_spread`` (m), ``use_odometry``."""
+    """``em-so``. Options: ``classes``, ``gate`` (m), ``min_spread`` (m), ``use_odometry``, ``retime``."""
 
     name = "em-so"
 
     def __init__(self, classes=STATIC_CLASSES, gate: float = 0.5, min_spread: float = 0.5,
-                 use_odometry: bool = True) -> None:
+                 use_odometry: bool = True, retime: bool = True) -> None:
         self.classes = tuple(classes)
+        self.retime = retime
         self.gate = gate
         self.min_spread = min_spread
-        self.predictor = PoseEgo() if use_odometry else None
+        self.predictor = PoseEgo(retime=False) if use_odometry else None  # tick-timed, as the labels
         super().__init__()
 
     def estimate(self, prev, cur, prev_state, cur_state) -> EgoEstimate:
@@ -80,5 +83,8 @@ class StaticObjectEgo(EgoEstimator):
         if 3 <= near.sum() < len(common) and spread(pa[near]) >= self.min_spread:
             pa, pb, common = pa[near], pb[near], common[near]
             T = kabsch(pa, pb)
-        info.update(n_used=len(common), track_ids=common)
+        factor = retime_factor(prev, cur) if self.retime else None
+        if factor is not None:
+            T = scale_motion(T, factor)
+        info.update(n_used=len(common), track_ids=common, retime_factor=factor)
         return EgoEstimate(T, info=info)
