@@ -323,3 +323,23 @@ def test_bad_inputs_raise_clear_errors(street):
     with pytest.raises(ValueError, match="static_face_object"):
         TriangleScene(np.eye(3), [[0, 1, 2]], [0, 1])
     assert len(caster.cast(np.zeros(3), np.zeros((0, 3)))) == 0
+
+
+@pytest.mark.parametrize("backend", backend_param())
+def test_origin_inside_actor_bounding_sphere(backend):
+    """A sensor beside a long actor sits inside its bounding sphere (Embree then culls by its box)."""
+    ground = Rectangle((0, 0, -1.0), (1, 0, 0), (0, 1, 0), 100.0, 100.0)
+    size = (10.0, 0.5, 0.5)
+    scene = primitives_scene([ground], actors=[(*Box((0, 0, 0), size).mesh(), ACTOR_BASE)])
+    caster = make_caster(scene, backend=backend)
+    T = actor_poses(np.random.default_rng(11), 1)
+    caster.set_actor_poses(T)
+    rng = np.random.default_rng(12)
+    o = T[0, :3, 3] + T[0, :3, :3] @ [1.0, 1.0, 0.0]  # 1 m beside the box, 1.5 m inside the sphere
+    d = rng.normal(size=(20000, 3))
+    d[:, 2] = -np.abs(d[:, 2])  # all around and down: the actor or the ground
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    hits = caster.cast(o, d)
+    prims = [ground, Box(T[0, :3, 3], size, rotation=T[0, :3, :3])]
+    check_against_analytic(hits, prims, [0, ACTOR_BASE], o, d, edge_slack=edge_slack(backend))
+    assert (hits.actor == 0).mean() > 0.05

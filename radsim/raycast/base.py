@@ -156,16 +156,18 @@ def prepare_rays(origins, directions) -> tuple[np.ndarray, np.ndarray]:
     if d.ndim != 2 or d.shape[1] != 3:
         raise ValueError(f"directions must be (N, 3), got shape {d.shape}")
     o = np.asarray(origins, dtype=np.float64)
-    if o.shape == (3,) or o.shape == (1, 3):
-        o = np.broadcast_to(o.reshape(3), d.shape)
-    elif o.shape != d.shape:
-        raise ValueError(f"origins must be (3,) or {d.shape}, got shape {o.shape}")
-    length = np.linalg.norm(d, axis=1)
-    if not (np.isfinite(length).all() and (length > 0).all()):
-        raise ValueError("directions must be finite and non-zero")
     if not np.isfinite(o).all():
         raise ValueError("origins must be finite")
-    return o, d / length[:, None]
+    if o.shape == (3,) or o.shape == (1, 3):
+        o = np.broadcast_to(o.reshape(3), d.shape)  # stride 0: casters detect the single origin
+    elif o.shape != d.shape:
+        raise ValueError(f"origins must be (3,) or {d.shape}, got shape {o.shape}")
+    l2 = np.einsum("ij,ij->i", d, d)
+    if not (np.isfinite(l2).all() and (l2 > 0).all()):
+        raise ValueError("directions must be finite and non-zero")
+    if np.abs(l2 - 1.0).max(initial=0.0) > 4e-16:  # not unit to float64 round-off: normalise
+        d = d / np.sqrt(l2)[:, None]
+    return o, d
 
 
 class RayCaster(ABC):

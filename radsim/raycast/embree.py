@@ -6,8 +6,11 @@ Layout
   are shifted by the centre of the static bounding box before the float32 conversion, so float32
   coordinates stay small (half the scene extent at most).
 * Each actor is its own Embree scene, built once in its **body frame**. A cast transforms only
-  the rays that can reach the actor (bounding-sphere cull, also against the nearest hit so far)
-  into the body frame and casts them there. Moving actors therefore never rebuild anything:
+  the rays that can reach the actor into the body frame and casts them there, with the nearest
+  hit so far as Embree's ``tfar``. The cull: the actor's bounding sphere must be reachable before
+  the nearest hit so far; from one origin it is a cone test (one mat-vec per actor), from an
+  origin inside the sphere a slab test against the body-frame box, from many origins a
+  ray/sphere test. Moving actors therefore never rebuild anything:
   :meth:`set_actor_poses` only stores the poses. (``actor_mode="rebuild"`` instead rebuilds one
   world-frame scene of all actors whenever the poses change; it is kept to compare against, see
   ``benchmarks/raycast_speed.py``.)
@@ -48,13 +51,27 @@ def _tfar32(limit: np.ndarray | float) -> np.ndarray:
     return np.minimum(np.asarray(limit) * (1 + 1e-6) + 1e-6, _FAR).astype(np.float32)
 
 
-def _plane_distance(n, c, o, d, t32):
-    """float64 distance to the plane ``n.x = c`` along the rays (falls back to ``t32`` where the
-    ray is nearly parallel to the plane). Returns ``(t, n.d)``."""
+def _plane_hits(r: dict, planes: np.ndarray, o: np.ndarray, d: np.ndarray, single: bool):
+    """Turn an Embree result into float64 hits on the rays ``o``, ``d`` (in the frame of
+    ``planes``; one row per ray, or ``o`` one origin when ``single``).
+
+    ``planes`` is ``(F, 4)``: unit normal and offset ``c`` (``n.x = c``) of each face. The distance
+    is ``t = (c - n.o) / (n.d)``; rays nearly parallel to the plane keep Embree's float32 distance.
+    Returns ``(hit, face, t, n, nd)`` over all rays (``face`` 0 and ``t`` meaningless on misses)."""
+    hit = r["geomID"] >= 0
+    face = np.where(hit, r["primID"], 0)
+    plane = planes[face]
+    n = plane[:, :3]
     nd = np.einsum("ij,ij->i", n, d)
+    no = n @ o if single else np.einsum("ij,ij->i", n, o)
     ok = np.abs(nd) >= _MIN_COS
-    t = np.where(ok, (c - np.einsum("ij,ij->i", n, o)) / np.where(ok, nd, 1.0), t32)
-    return np.maximum(t, 0.0), nd
+    t = np.where(ok, (plane[:, 3] - no) / np.where(ok, nd, 1.0), r["tfar"])
+    return hit, face, np.maximum(t, 0.0), n, nd
+
+
+def _against(n: np.ndarray, nd: np.ndarray) -> np.ndarray:
+    """Normals flipped to face the ray (``nd = n.d``)."""
+    return n * np.where(nd > 0, -1.0, 1.0)[:, None]
 
 
 class EmbreeCaster(RayCaster):
@@ -82,8 +99,14 @@ class EmbreeCaster(RayCaster):
         self._static = None
         if len(scene.static_faces):
             self._static = self._build(scene.static_vertices - self._shift, scene.static_faces)
-            self._static_offsets = scene.static_offsets - scene.static_normals @ self._shift
+            self._static_planes = np.hstack([scene.static_normals,
+                                             (scene.static_offsets - scene.static_normals @ self._shift)[:, None]])
         self._actor_scenes = [self._build(a.vertices, a.faces) for a in scene.actors]
+        self._actor_planes = [np.hstack([a.normals, a.offsets[:, None]]) for a in scene.actors]
+        self._actor_centers = np.array([a.center for a in scene.actors]).reshape(-1, 3)
+        self._actor_radii = np.array([a.radius for a in scene.actors]) * (1 + 1e-9) + 1e-9
+        pad = 1e-6  # body boxes, a little padded
+        self._actor_boxes = [(a.vertices.min(axis=0) - pad, a.vertices.max(axis=0) + pad) for a in scene.actors]
         self._merged = None  # rebuild mode: (embree scene, per-actor (normals, offsets)) or None
 
     # -- construction -------------------------------------------------------------------------
@@ -104,102 +127,119 @@ class EmbreeCaster(RayCaster):
         for actor, T in zip(self.scene.actors, self.actor_poses):
             v = actor.vertices @ T[:3, :3].T + (T[:3, 3] - self._shift)
             self._TriangleMesh(emb, v.astype(np.float32), actor.faces.astype(np.int32))
-            planes.append(face_planes(v, actor.faces))
+            normals, offsets = face_planes(v, actor.faces)
+            planes.append(np.hstack([normals, offsets[:, None]]))
         emb.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
         return emb, planes
 
     # -- casting ------------------------------------------------------------------------------
     def _cast(self, o: np.ndarray, d: np.ndarray, max_range: float) -> RayHits:
         n_rays = len(d)
-        hits = RayHits.misses(n_rays)
-        best = np.full(n_rays, max_range)  # nearest accepted distance so far (or the range limit)
         single = o.strides[0] == 0 or bool((o == o[0]).all())
-        o_s = o - self._shift  # shifted origins, float64
+        o_s = (o[0] - self._shift) if single else (o - self._shift)  # shifted origin(s), float64
+        o32 = np.broadcast_to(o_s.astype(np.float32), d.shape)
         d32 = d.astype(np.float32)
-
-        if self._static is not None:
+        if self._static is None:
+            hits = RayHits.misses(n_rays)
+        else:
             s = self.scene
-            r = self._static.run(o_s.astype(np.float32), d32, dists=_tfar32(np.full(n_rays, max_range)), output=1)
-            idx = np.flatnonzero(r["geomID"] >= 0)
-            f = r["primID"][idx].astype(np.int64)
-            n = s.static_normals[f]
-            t, nd = _plane_distance(n, self._static_offsets[f], o_s[idx], d[idx], r["tfar"][idx])
-            keep = t <= max_range
-            idx, f, n, t, nd = idx[keep], f[keep], n[keep], t[keep], nd[keep]
-            best[idx] = t
-            hits.distance[idx] = t
-            hits.object_index[idx] = s.static_face_object[f]
-            hits.face[idx] = f
-            hits.normal[idx] = np.where((nd > 0)[:, None], -n, n)
-
+            r = self._static.run(o32, d32, dists=np.full(n_rays, _tfar32(max_range), np.float32), output=1)
+            hit, f, t, n, nd = _plane_hits(r, self._static_planes, o_s, d, single)
+            hit &= t <= max_range
+            hits = RayHits(
+                distance=np.where(hit, t, np.inf),
+                object_index=np.where(hit, s.static_face_object[f], -1),
+                normal=n * np.where(hit, np.where(nd > 0, -1.0, 1.0), 0.0)[:, None],  # oriented, 0 on misses
+                face=np.where(hit, f, -1).astype(np.int64),
+                actor=np.full(n_rays, -1, dtype=np.int64),
+            )
         if self.scene.n_actors:
+            best = np.where(hits.hit, hits.distance, max_range)  # nearest accepted so far, or the limit
             if self.actor_mode == "instanced":
-                self._cast_actors_instanced(o, o_s, d, single, best, hits)
+                self._cast_actors_instanced(o, d, d32, single, best, hits)
             else:
-                self._cast_actors_merged(o, o_s, d, single, best, hits)
+                self._cast_actors_merged(o, o_s, d, d32, single, best, hits)
         return hits
 
-    def _candidates(self, o, d, single, center, radius, best) -> np.ndarray:
-        """Indices of rays that can reach the sphere (``center``, ``radius``) before ``best``."""
-        r = radius * (1 + 1e-9) + 1e-9
-        if single:
-            v = center - o[0]
-            dist = float(np.linalg.norm(v))
-            if dist - r > best.max():
-                return np.empty(0, dtype=np.int64)
-            if dist <= r:
-                idx = np.arange(len(d))
-            else:  # cone test: angle between ray and centre within the sphere's half angle
-                cos_half = np.sqrt(1.0 - (r / dist) ** 2)
-                idx = np.flatnonzero(d @ (v / dist) >= cos_half - 1e-12)
-            return idx[best[idx] >= dist - r]
-        v = center - o
-        tc = np.einsum("ij,ij->i", v, d)
-        miss2 = np.einsum("ij,ij->i", v, v) - tc * tc
-        return np.flatnonzero((miss2 <= r * r) & (tc >= -r) & (tc - r <= best))
+    @staticmethod
+    def _cos_cone(sin_half: float) -> np.float32:
+        """float32 cosine threshold of a cone of half angle ``asin(sin_half)``, widened by 1 mrad:
+        float32 dot products of unit vectors are good to ~1e-7, i.e. ~0.5 mrad near cos = 1."""
+        return np.float32(np.cos(min(np.arcsin(sin_half) + 1e-3, np.pi)))
 
-    def _accept(self, idx, j, t, n, nd, f, actor_index, best, hits):
-        """Record actor hits ``idx[j]`` whose float64 distance beats the best so far."""
-        better = t < best[idx[j]]
-        rows = idx[j][better]
-        n = n[better]
+    def _actor_candidates(self, o, d, single, best, d32=None):
+        """Yield ``(actor, ray indices)`` for the rays that can reach each actor's bounding sphere
+        before their nearest hit so far (``best``, read as it is updated between actors)."""
+        R = self.actor_poses[:, :3, :3]
+        centers = np.einsum("aij,aj->ai", R, self._actor_centers) + self.actor_poses[:, :3, 3]
+        radii = self._actor_radii
+        if not single:
+            for a in range(len(centers)):
+                v = centers[a] - o
+                tc = np.einsum("ij,ij->i", v, d)
+                miss2 = np.einsum("ij,ij->i", v, v) - tc * tc
+                yield a, np.flatnonzero((miss2 <= radii[a] ** 2) & (tc >= -radii[a]) & (tc - radii[a] <= best))
+            return
+        v = centers - o[0]
+        dist = np.linalg.norm(v, axis=1)
+        d32 = d.astype(np.float32) if d32 is None else d32
+        for a in np.flatnonzero(dist - radii <= best.max()):
+            if dist[a] <= radii[a]:  # origin inside the sphere: test the body-frame box instead
+                idx = self._box_candidates(a, o[0], d)
+            else:  # cone test: ray within the sphere's half angle of the centre direction
+                idx = np.flatnonzero(d32 @ (v[a] / dist[a]).astype(np.float32) >= self._cos_cone(radii[a] / dist[a]))
+            yield a, idx[best[idx] >= dist[a] - radii[a]]
+
+    def _box_candidates(self, a: int, origin: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Rays from ``origin`` that cross actor ``a``'s body-frame bounding box (slab test)."""
+        T = self.actor_poses[a]
+        ob = (origin - T[:3, 3]) @ T[:3, :3]
+        db = d @ T[:3, :3]
+        lo, hi = self._actor_boxes[a]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (lo - ob) / db, (hi - ob) / db
+        t_in = np.fmax(np.fmin(t1, t2).max(axis=1), 0.0)  # fmin/fmax: NaN (0/0 on a slab face) counts as no bound
+        t_out = np.fmax(t1, t2).min(axis=1)
+        return np.flatnonzero(t_out >= t_in - 1e-6)
+
+    def _accept(self, idx, hit, t, n, nd, f, actor_index, best, hits):
+        """Record the actor hits among rays ``idx`` whose distance beats the best so far."""
+        better = hit & (t < best[idx])
+        rows = idx[better]
         best[rows] = t[better]
         hits.distance[rows] = t[better]
         hits.object_index[rows] = self.scene.actors[actor_index].object_index
         hits.face[rows] = f[better]
         hits.actor[rows] = actor_index
-        hits.normal[rows] = np.where((nd[better] > 0)[:, None], -n, n)
+        hits.normal[rows] = _against(n[better], nd[better])
 
-    def _cast_actors_instanced(self, o, o_s, d, single, best, hits):
-        for a, (actor, emb, T) in enumerate(zip(self.scene.actors, self._actor_scenes, self.actor_poses)):
-            R, p = T[:3, :3], T[:3, 3]
-            idx = self._candidates(o, d, single, R @ actor.center + p, actor.radius, best)
+    def _cast_actors_instanced(self, o, d, d32, single, best, hits):
+        for a, idx in self._actor_candidates(o, d, single, best, d32):
             if idx.size == 0:
                 continue
-            ob = (o[idx] - p) @ R  # body frame: x_b = R^T (x - p)
+            T = self.actor_poses[a]
+            R, p = T[:3, :3], T[:3, 3]
+            ob = (o[0] - p) @ R if single else (o[idx] - p) @ R  # body frame: x_b = R^T (x - p)
             db = d[idx] @ R
-            r = emb.run(ob.astype(np.float32), db.astype(np.float32), dists=_tfar32(best[idx]), output=1)
-            j = np.flatnonzero(r["geomID"] >= 0)
-            if j.size == 0:
-                continue
-            f = r["primID"][j].astype(np.int64)
-            t, nd = _plane_distance(actor.normals[f], actor.offsets[f], ob[j], db[j], r["tfar"][j])
-            self._accept(idx, j, t, actor.normals[f] @ R.T, nd, f, a, best, hits)
+            ob32 = np.broadcast_to(ob.astype(np.float32), db.shape)
+            r = self._actor_scenes[a].run(ob32, db.astype(np.float32), dists=_tfar32(best[idx]), output=1)
+            hit, f, t, n, nd = _plane_hits(r, self._actor_planes[a], ob, db, single)
+            if hit.any():
+                self._accept(idx, hit, t, n @ R.T, nd, f, a, best, hits)
 
-    def _cast_actors_merged(self, o, o_s, d, single, best, hits):
+    def _cast_actors_merged(self, o, o_s, d, d32, single, best, hits):
         if self._merged is None:
             self._merged = self._build_merged()
         emb, planes = self._merged
-        cand = [self._candidates(o, d, single, T[:3, :3] @ a.center + T[:3, 3], a.radius, best)
-                for a, T in zip(self.scene.actors, self.actor_poses)]
-        idx = np.unique(np.concatenate(cand))
+        idx = np.unique(np.concatenate([i for _, i in self._actor_candidates(o, d, single, best, d32)] + [[]]).astype(np.int64))
         if idx.size == 0:
             return
-        r = emb.run(o_s[idx].astype(np.float32), d[idx].astype(np.float32), dists=_tfar32(best[idx]), output=1)
+        o_rows = o_s if single else o_s[idx]
+        r = emb.run(np.broadcast_to(o_rows.astype(np.float32), (len(idx), 3)), d[idx].astype(np.float32),
+                    dists=_tfar32(best[idx]), output=1)
         geom = r["geomID"]
         for a in np.unique(geom[geom >= 0]):
             j = np.flatnonzero(geom == a)
-            f = r["primID"][j].astype(np.int64)
-            normals, offsets = planes[a]
-            t, nd = _plane_distance(normals[f], offsets[f], o_s[idx[j]], d[idx[j]], r["tfar"][j])
-            self._accept(idx, j, t, normals[f], nd, f, int(a), best, hits)
+            sub = {key: val[j] for key, val in r.items()}
+            hit, f, t, n, nd = _plane_hits(sub, planes[a], o_rows if single else o_rows[j], d[idx[j]], single)
+            self._accept(idx[j], hit, t, n, nd, f, int(a), best, hits)
