@@ -220,7 +220,8 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     """Write (or finish writing) a dataset; returns the ``radsim.json`` content.
 
     ``options`` go to :class:`radsim.simulator.Simulator` (e.g. ``odometry="none"``) and must be
-    JSON-able, since they are recorded in ``radsim.json``.
+    JSON-able, since they are recorded in ``radsim.json``. With ``workers > 1`` the workers are
+    spawned processes, so a calling script needs the usual ``if __name__ == "__main__":`` guard.
     """
     from tqdm import tqdm
 
@@ -258,6 +259,7 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
                 _work(t)
                 bar.update()
         else:
+            sims.clear()  # the workers build their own; free the parent's scenes
             # spawn, not fork: the parent holds ray-casting scenes and maybe threads
             with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                      initializer=_init_worker, initargs=(spec,)) as pool:

@@ -114,7 +114,7 @@ class VodDataset:
     # ------------------------------------------------------------------ construction helpers
     def _restrict_to_split(self, ids: list[str], split: str) -> list[str]:
         path = self.root / "lidar" / "ImageSets" / f"{split}.txt"
-        listed = [ln.strip() for ln in vf._read_text(path).splitlines() if ln.strip()]
+        listed = [ln.strip() for ln in vf.read_text(path).splitlines() if ln.strip()]
         bad = [x for x in listed if not _ID.match(x)]
         if bad:
             raise VodFormatError(path, f"not a 5-digit frame id: {bad[0]!r}")
@@ -142,7 +142,7 @@ class VodDataset:
         if not path.is_file():
             return None
         try:
-            meta = json.loads(vf._read_text(path))
+            meta = json.loads(vf.read_text(path))
         except json.JSONDecodeError as e:
             raise VodFormatError(path, f"not JSON ({e.msg} at line {e.lineno})") from None
         if not isinstance(meta, dict) or not isinstance(meta.get("sequences"), list):

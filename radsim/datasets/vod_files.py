@@ -83,7 +83,8 @@ def atomic_write(path, data: bytes | str) -> None:
         raise
 
 
-def _read_text(path) -> str:
+def read_text(path) -> str:
+    """A text file's content (UTF-8), with VodFormatError for a missing or undecodable file."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -195,7 +196,7 @@ def read_calib(path) -> tuple[np.ndarray, np.ndarray]:
     real files). ``T_camera_sensor`` is line 6 ``Tr_velo_to_cam`` (lidar -> camera in ``lidar/``,
     radar -> camera in ``radar/``), returned as printed (not re-orthonormalised).
     """
-    text = _read_text(path)
+    text = read_text(path)
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines = lines[:-1]
@@ -252,7 +253,7 @@ def read_pose(path) -> Poses:
     A single final newline is accepted (the devkit's line-by-line ``json.loads`` accepts it);
     empty lines are not (they break the devkit).
     """
-    text = _read_text(path)
+    text = read_text(path)
     lines = text.split("\n")
     if len(lines) == 4 and lines[-1] == "":
         lines = lines[:-1]
@@ -339,7 +340,7 @@ def read_labels(path) -> KittiLabels:
     whitespace and unpacks 16); blank lines, which break the devkit, are refused. A single
     final newline is expected (real files have one) but not required.
     """
-    text = _read_text(path)
+    text = read_text(path)
     lines = text.split("\n")
     if lines[-1] == "":
         lines = lines[:-1]
