@@ -30,9 +30,10 @@ class SceneHits:
     object_index: np.ndarray  # (H,)
     actor: np.ndarray  # (H,) -1 for static
     material: np.ndarray  # (H,)
-    velocity: np.ndarray  # (H, 3) rigid-body velocity of the hit point
-    micro_velocity: np.ndarray  # (H, 3) extra velocity of spinning wheels / swinging legs
-    body_point: np.ndarray  # (H, 3) hit in its object's frame (world frame for unlabelled static)
+    # kinematics (None when cast with kinematics=False):
+    velocity: np.ndarray | None  # (H, 3) rigid-body velocity of the hit point
+    micro_velocity: np.ndarray | None  # (H, 3) extra velocity of spinning wheels / swinging legs
+    body_point: np.ndarray | None  # (H, 3) hit in its object's frame (world frame for unlabelled static)
 
 
 class SceneSensor:
@@ -88,6 +89,8 @@ class SceneSensor:
         actor = hits.actor[ray]
         gface = self._face_offset[actor + 1] + hits.face[ray]
         obj = hits.object_index[ray]
+        if not kinematics:  # the lidar needs geometry and material only
+            return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
         H = len(ray)
         vel = np.zeros((H, 3))
         micro = np.zeros((H, 3))
@@ -97,17 +100,13 @@ class SceneSensor:
         if labelled_static.any():
             body[labelled_static] = apply_T(inv_T(objects.T_world_object[obj[labelled_static]]), point[labelled_static])
         on_actor = actor >= 0
-        if kinematics and on_actor.any():
+        if on_actor.any():
             a = actor[on_actor]
             Ta = T_act[a]
             rel = point[on_actor] - Ta[:, :3, 3]
             vel[on_actor] = v_act[a] + np.cross(w_act[a], rel)
             body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
             micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], speed[a], station[a])
-        elif on_actor.any():
-            a = actor[on_actor]
-            Ta = T_act[a]
-            body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], point[on_actor] - Ta[:, :3, 3])
         return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
 
     def _micro(self, a, Ta, body, gface, speed, station):

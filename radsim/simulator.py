@@ -197,18 +197,11 @@ class Simulator:
         dirs_world = self.lidar.directions @ R.T
         hits = self.sensor.cast(t, T_world_lidar[:3, 3], dirs_world, max_range=self.lidar.config.max_range_m,
                                 kinematics=False)
-        n = len(self.lidar)
-        dist = np.full(n, np.inf)
-        dist[hits.ray] = hits.distance
-        cos_inc = np.zeros(n)
-        cos_inc[hits.ray] = np.abs(np.einsum("ij,ij->i", hits.normal, dirs_world[hits.ray]))
-        mat = np.zeros(n, np.int64)
-        mat[hits.ray] = hits.material
-        inst = np.full(n, -1, np.int64)
-        inst[hits.ray] = self.scenario.instance_of_object[hits.object_index]
-        points, valid = self.lidar.measure(dist, cos_inc, mat,
+        cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, dirs_world[hits.ray]))
+        points, valid = self.lidar.measure(hits.ray, hits.distance, cos_inc, hits.material,
                                            sensor_rng(self.seed, self.sequence, LIDAR_SENSOR_CODE, j))
-        return points, (t, T_world_lidar, inst[valid])
+        inst = self.scenario.instance_of_object[hits.object_index[valid]]
+        return points, (t, T_world_lidar, inst)
 
 
 def _single_threaded_blas():

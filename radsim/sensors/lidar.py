@@ -58,16 +58,19 @@ class LidarModel:
     def __len__(self) -> int:
         return len(self.directions)
 
-    def measure(self, distance, cos_incidence, material, rng: np.random.Generator):
-        """Noisy points (M, 4) float32 in the lidar frame and the mask of rays that returned."""
+    def measure(self, ray, distance, cos_incidence, material, rng: np.random.Generator):
+        """Noisy points (M, 4) float32 in the lidar frame from the rays that hit (indices ``ray``
+        into :attr:`directions`), and the mask of those hits kept (inside the range limits)."""
         c = self.config
-        valid = np.isfinite(distance) & (distance >= c.min_range_m) & (distance <= c.max_range_m)
+        valid = (distance >= c.min_range_m) & (distance <= c.max_range_m)
         d = distance[valid]
-        noisy = d + rng.normal(0.0, c.range_noise_m, d.shape) if c.range_noise_m else d
-        refl = 255.0 * LIDAR_ALBEDO[material[valid]] * cos_incidence[valid]
+        n = len(d)
+        if c.range_noise_m:
+            d = d + c.range_noise_m * rng.standard_normal(n, dtype=np.float32)
+        refl = (255.0 * LIDAR_ALBEDO[material[valid]] * cos_incidence[valid]).astype(np.float32)
         if c.reflectance_noise:
-            refl = refl * (1.0 + c.reflectance_noise * rng.standard_normal(d.shape))
-        out = np.empty((len(d), 4), dtype=np.float32)
-        out[:, :3] = self.directions[valid] * noisy[:, None]
+            refl *= 1.0 + c.reflectance_noise * rng.standard_normal(n, dtype=np.float32)
+        out = np.empty((n, 4), dtype=np.float32)
+        out[:, :3] = self.directions[ray[valid]] * d[:, None]
         out[:, 3] = np.clip(refl, 1.0, 255.0)
         return out, valid
