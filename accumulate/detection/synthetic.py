@@ -22,10 +22,10 @@ POINTS = {"Car": 24, "Pedestrian": 8, "Cyclist": 10}
 GROUND_Z = -0.75  # the rig's radar sits ~0.75 m above the ground
 
 
-def make_frame(rng: np.random.Generator, n_objects: int = 6, n_clutter: int = 30):
-    """``(points (N, 7) float32 radar frame, Labels)`` of one random frame."""
-    # candidate slots on a coarse grid inside the camera FoV (+-30 deg), at least 6 m apart
-    xs, ys = np.meshgrid(np.arange(6.0, 48.0, 6.0), np.arange(-24.0, 24.1, 6.0))
+def make_frame(rng: np.random.Generator, n_objects: int = 6, n_clutter: int = 30, max_range: float = 48.0):
+    """``(points (N, 7) float32 radar frame, Labels)`` of one random frame (objects within ``max_range`` m ahead)."""
+    # candidate slots on a coarse grid inside the camera FoV (+-30 deg), 4 m apart (+-1 m jitter)
+    xs, ys = np.meshgrid(np.arange(6.0, max_range, 4.0), np.arange(-24.0, 24.1, 4.0))
     slots = np.column_stack([xs.ravel(), ys.ravel()])
     slots = slots[np.abs(np.arctan2(slots[:, 1], slots[:, 0])) < np.radians(28)]
     pick = slots[rng.choice(len(slots), size=min(n_objects, len(slots)), replace=False)]
@@ -46,7 +46,7 @@ def make_frame(rng: np.random.Generator, n_objects: int = 6, n_clutter: int = 30
         feat = np.column_stack([xyz, RCS[c] + rng.normal(0, 3, n), np.full(n, rng.normal(0, 3)),
                                 np.full(n, rng.normal(0, 3)), -rng.integers(0, 3, n)])
         pts.append(feat)
-    r = rng.uniform(3, 50, n_clutter)
+    r = rng.uniform(3, max_range, n_clutter)
     az = rng.uniform(-0.5, 0.5, n_clutter)
     clutter = np.column_stack([r * np.cos(az), r * np.sin(az), rng.uniform(-0.7, 1.5, n_clutter),
                                rng.normal(-10, 5, n_clutter), rng.normal(0, 0.3, n_clutter),
@@ -57,14 +57,14 @@ def make_frame(rng: np.random.Generator, n_objects: int = 6, n_clutter: int = 30
     return points, labels
 
 
-def write_dataset(root, n_frames: int = 8, seed: int = 0, n_objects: int = 6) -> Path:
+def write_dataset(root, n_frames: int = 8, seed: int = 0, n_objects: int = 6, max_range: float = 48.0) -> Path:
     """Write ``n_frames`` random frames under ``root`` in the VoD layout; returns ``root``."""
     root = Path(root)
     rig = SensorRig()
     rng = np.random.default_rng(seed)
     for i in range(n_frames):
         fid = f"{i:05d}"
-        points, labels = make_frame(rng, n_objects)
+        points, labels = make_frame(rng, n_objects, max_range=max_range)
         write_bin(root / "radar" / "training" / "velodyne" / f"{fid}.bin", points)
         write_calib(root / "radar" / "training" / "calib" / f"{fid}.txt", rig.T_camera_radar, rig.P2)
         write_calib(root / "lidar" / "training" / "calib" / f"{fid}.txt", rig.T_camera_lidar, rig.P2)
