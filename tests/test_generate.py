@@ -13,6 +13,7 @@ from radsim.datasets import generate as gen
 from radsim.datasets import vod_files as vf
 from radsim.datasets.vod import VodDataset
 from radsim.datasets.vod_files import VodFormatError
+from radsim.frame import VOD_CLASSES
 from radsim.geometry import inv_T
 
 SMALL = dict(scenario="urban", sequences=2, frames=4, seed=3, gap=2, lidar=True, progress=False)
@@ -186,3 +187,28 @@ def test_split_sequences():
     assert gen.split_sequences(2) == ["train", "test"]
     assert gen.split_sequences(4) == ["train", "train", "val", "test"]
     assert gen.split_sequences(20).count("train") == 12
+
+
+def test_devkit_parsers_read_the_written_files(small):
+    """The exact expressions of the VoD devkit (FrameTransformMatrix, FrameLabels) on our files."""
+    out, _ = small
+    ds = VodDataset(out, lidar=False)
+    f = ds[2]
+    fid = f.observation.frame_id
+    for sensor, T in (("radar", f.calib.T_camera_radar), ("lidar", f.calib.T_camera_lidar)):
+        with open(out / sensor / "training/calib" / f"{fid}.txt") as fh:
+            lines = fh.readlines()
+        intrinsic = np.array(lines[2].strip().split(" ")[1:], dtype=np.float32).reshape(3, 4)
+        extrinsic = np.array(lines[5].strip().split(" ")[1:], dtype=np.float32).reshape(3, 4)
+        np.testing.assert_array_equal(intrinsic, f.calib.P2.astype(np.float32))
+        np.testing.assert_array_equal(extrinsic, T[:3].astype(np.float32))
+    jsons = [json.loads(line) for line in open(out / "lidar/training/pose" / f"{fid}.json")]
+    np.testing.assert_array_equal(np.array(jsons[0]["odomToCamera"]).reshape(4, 4), f.poses.T_odom_camera)
+    np.testing.assert_array_equal(np.array(jsons[2]["UTMToCamera"]).reshape(4, 4), f.poses.T_utm_camera)
+    with open(out / "lidar/training/label_2" / f"{fid}.txt") as fh:
+        raw = fh.readlines()
+    assert len(raw) == len(f.labels)
+    for line in raw:
+        label, _, _, _, _, _, _, _, h, w, l, x, y, z, rot, score = line.split()
+        assert label in VOD_CLASSES and float(score) == 1.0
+        assert min(float(h), float(w), float(l)) > 0 and np.isfinite([float(v) for v in (x, y, z, rot)]).all()

@@ -22,7 +22,6 @@ is exact in float64.
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass
