@@ -11,6 +11,11 @@ then least squares on the inliers gives ``v_s``. Models (``model=``):
 
 Yaw rate (``yaw_rate=True``) follows from the single-track constraint: no lateral slip at the
 rear axle, so the radar's lateral velocity in the vehicle frame is ``w * x_s`` (lever arm ``x_s``).
+The same constraint in the vertical (``pitch_rate=True``, 3D model only, off by default): if the
+rear axle moved along the vehicle's x axis, the radar's vertical velocity would be ``-q * x_s``
+(pitch rate ``q``). It does not hold on the simulated urban drive (the rear axle has up to
+0.05 m/s vertical velocity over grade changes), where it doubles the rotation error; without it
+the pitch rate (<= 0.014 rad/s there, <= 0.12 deg per scan interval) is unobservable from one radar.
 Translation over the scan interval integrates the twist (``integrate="trapezoid"`` averages this
 scan's twist with the previous one's; ``"current"`` uses this scan's only, as the paper).
 The interval is the radar capture interval when the observation exposes capture stamps, else
@@ -119,21 +124,31 @@ def fit_radar_velocity(xyz: np.ndarray, v_r: np.ndarray, model: str = "3d", thre
     return VelocityFit(velocity, None, cov, inliers, float(np.sqrt(sigma2)))
 
 
-def yaw_rate_from_lever_arm(v_radar: np.ndarray, T_ego_radar: np.ndarray) -> tuple[float, float]:
-    """Vehicle speed ``v`` (rear axle) and yaw rate ``w`` from the radar velocity (single track).
+def rates_from_lever_arm(v_radar: np.ndarray, T_ego_radar: np.ndarray, pitch: bool = False):
+    """Vehicle speed ``v`` (rear axle), pitch rate ``q`` and yaw rate ``w`` from the radar velocity.
 
-    ``v_s^V = R v_s^S = [v - w y_s, w x_s, .]`` -> ``w = v_sy^V / x_s``, ``v = v_sx^V + w y_s``.
+    Rear axle velocity ``(v, 0, 0)`` in the vehicle frame, angular velocity ``(0, q, w)``:
+    ``v_s^V = R v_s^S = [v + q z_s - w y_s, w x_s, -q x_s]`` -> ``w = v_sy^V / x_s``,
+    ``q = -v_sz^V / x_s`` (0 unless ``pitch``), ``v = v_sx^V + w y_s - q z_s``.
     """
     R, r = sensor_in_vehicle(T_ego_radar)
     v_vehicle = R @ v_radar
     w = v_vehicle[1] / r[0]
-    return float(v_vehicle[0] + w * r[1]), float(w)
+    q = -v_vehicle[2] / r[0] if pitch else 0.0
+    return float(v_vehicle[0] + w * r[1] - q * r[2]), float(q), float(w)
+
+
+def yaw_rate_from_lever_arm(v_radar: np.ndarray, T_ego_radar: np.ndarray) -> tuple[float, float]:
+    """Vehicle speed ``v`` (rear axle) and yaw rate ``w`` (single track, Kellner's 2D form)."""
+    v, _, w = rates_from_lever_arm(v_radar, T_ego_radar)
+    return v, w
 
 
 class DopplerEgo(EgoEstimator):
     """``em-vrr``: RANSAC + least squares on the radial velocities of each scan.
 
     Options: ``model`` ("3d", "2d", "angle"), ``yaw_rate`` (lever-arm yaw, not with "angle"),
+    ``pitch_rate`` (lever-arm pitch, "3d" only),
     ``T_ego_radar`` (radar mounting on the vehicle; default the VoD rig), ``integrate``
     ("trapezoid" or "current"), ``nominal_interval`` (s), ``seed``, and the RANSAC options of
     :func:`fit_radar_velocity` (``threshold``, ``iterations``, ``min_inliers``, ...).
@@ -141,7 +156,8 @@ class DopplerEgo(EgoEstimator):
 
     name = "em-vrr"
 
-    def __init__(self, model: str = "3d", yaw_rate: bool = True, T_ego_radar: np.ndarray | None = None,
+    def __init__(self, model: str = "3d", yaw_rate: bool = True, pitch_rate: bool = False,
+                 T_ego_radar: np.ndarray | None = None,
                  integrate: str = "trapezoid", nominal_interval: float = NOMINAL_INTERVAL, seed: int = 0,
                  **fit_options) -> None:
         if model not in MODELS:
@@ -150,6 +166,7 @@ class DopplerEgo(EgoEstimator):
             raise ValueError("integrate must be 'trapezoid' or 'current'")
         self.model = model
         self.yaw_rate = yaw_rate and model != "angle"
+        self.pitch_rate = pitch_rate and self.yaw_rate and model == "3d"
         self.T_ego_radar = default_T_ego_radar() if T_ego_radar is None else np.asarray(T_ego_radar, float)
         self.integrate = integrate
         self.nominal_interval = nominal_interval
@@ -161,8 +178,8 @@ class DopplerEgo(EgoEstimator):
         """Radar body twist (linear, angular, radar frame) and the yaw rate implied by ``velocity``."""
         if not self.yaw_rate:
             return velocity, np.zeros(3), 0.0
-        _, w = yaw_rate_from_lever_arm(velocity, self.T_ego_radar)
-        return velocity, self.T_ego_radar[:3, :3].T @ np.array([0.0, 0.0, w]), w
+        _, q, w = rates_from_lever_arm(velocity, self.T_ego_radar, self.pitch_rate)
+        return velocity, self.T_ego_radar[:3, :3].T @ np.array([0.0, q, w]), w
 
     def prepare(self, obs):
         radar = obs.radar

@@ -115,7 +115,7 @@ def load_frames(args) -> list:
     from radsim.simulator import Simulator
 
     sim = Simulator(scenario=args.scenario, seed=args.seed, frames=args.frames, radar=args.radar,
-                    expose_radar_timestamp=args.expose_radar_timestamp)
+                    timing={"expose_radar_timestamp": bool(args.expose_radar_timestamp)})
     return [sim.frame(i) for i in range(len(sim))]
 
 
