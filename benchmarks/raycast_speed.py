@@ -134,7 +134,8 @@ def time_backend(scene, poses, backend, frames, **options):
     caster = make_caster(scene, backend=backend, **options)
     build = time.perf_counter() - t0
     (lo, ld), (ro, rd) = lidar_rays(), radar_rays()
-    lidar, radar, pose = [], [], []
+    lidar, radar, pose, rolling = [], [], [], []
+    sweep = np.linspace(0.0, 1.0, len(ld), endpoint=False)[:, None] * [1.0, 0, 0]  # 1 m of travel per sweep
     for k in range(frames + 1):  # frame 0 warms up
         ego = ego_position(0.1 * k)
         t0 = time.perf_counter()
@@ -144,13 +145,17 @@ def time_backend(scene, poses, backend, frames, **options):
         t2 = time.perf_counter()
         caster.cast(ro + ego, rd)
         t3 = time.perf_counter()
+        if backend == "embree":  # rolling sweep: one origin per ray
+            caster.cast(lo + ego + sweep, ld)
+        t4 = time.perf_counter()
         if k:
             pose.append(t1 - t0)
             lidar.append(t2 - t1)
             radar.append(t3 - t2)
+            rolling.append(t4 - t3)
     caster.close()
     ms = lambda x: 1e3 * float(np.median(x))  # noqa: E731
-    return {"build": 1e3 * build, "pose": ms(pose), "lidar": ms(lidar), "radar": ms(radar),
+    return {"build": 1e3 * build, "pose": ms(pose), "lidar": ms(lidar), "radar": ms(radar), "rolling": ms(rolling),
             "hit": float(h.hit.mean()), "actor_hit": float((h.actor >= 0).mean())}
 
 
@@ -211,12 +216,13 @@ def main(argv=None):
         f"{scene.n_actors} moving actors with {n_actor_tris} triangles in all, moved every frame. "
         f"Lidar: 64 x 1029 = {64 * 1029} rays from one origin; radar: 121 x 61 = {121 * 61} rays. "
         f"Medians over {args.frames} frames (pybullet {max(3, args.frames // 5)}), ms.", "",
-        "| backend | build | set poses | lidar cast | radar cast | lidar hit % | on actors % |",
-        "|---|---|---|---|---|---|---|",
+        "| backend | build | set poses | lidar cast | radar cast | lidar, one origin per ray | lidar hit % | on actors % |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows:
+        rolling = f"{r['rolling']:.1f}" if r["rolling"] > 1e-3 else "-"
         lines.append(f"| {name} | {r['build']:.1f} | {r['pose']:.3f} | {r['lidar']:.1f} | {r['radar']:.2f} "
-                     f"| {100 * r['hit']:.1f} | {100 * r['actor_hit']:.1f} |")
+                     f"| {rolling} | {100 * r['hit']:.1f} | {100 * r['actor_hit']:.1f} |")
     lines += ["", f"Bare embreex `run` on the static scene, same lidar rays, no wrapper: {bare:.1f} ms.", ""]
     text = "\n".join(lines)
     print(text)

@@ -173,20 +173,31 @@ class EmbreeCaster(RayCaster):
         R = self.actor_poses[:, :3, :3]
         centers = np.einsum("aij,aj->ai", R, self._actor_centers) + self.actor_poses[:, :3, 3]
         radii = self._actor_radii
-        if not single:
-            for a in range(len(centers)):
-                v = centers[a] - o
-                tc = np.einsum("ij,ij->i", v, d)
-                miss2 = np.einsum("ij,ij->i", v, v) - tc * tc
-                yield a, np.flatnonzero((miss2 <= radii[a] ** 2) & (tc >= -radii[a]) & (tc - radii[a] <= best))
-            return
-        v = centers - o[0]
-        dist = np.linalg.norm(v, axis=1)
         d32 = d.astype(np.float32) if d32 is None else d32
+        if single:
+            yield from self._candidates_one_origin(o[0], d, d32, centers, radii, best)
+            return
+        # Many origins: all lie in a ball (o_c, rho); a ray from inside it can only reach the sphere
+        # (c, r) if the parallel ray from o_c reaches (c, r + rho), and its entry distance is then
+        # >= |c - o_c| - r - rho, so the same ``best`` cut holds. Cone-test that first (cheap), then
+        # the exact ray/sphere test on the survivors.
+        o_c = o[0]  # any origin serves (rho at most twice the smallest); cheaper than a bounding box
+        rho = float(np.sqrt(np.einsum("ij,ij->i", o - o_c, o - o_c).max()))
+        for a, pre in self._candidates_one_origin(o_c, d, d32, centers, radii + rho, best, box=False):
+            v = centers[a] - o[pre]
+            tc = np.einsum("ij,ij->i", v, d[pre])
+            miss2 = np.einsum("ij,ij->i", v, v) - tc * tc
+            yield a, pre[(miss2 <= radii[a] ** 2) & (tc >= -radii[a]) & (tc - radii[a] <= best[pre])]
+
+    def _candidates_one_origin(self, origin, d, d32, centers, radii, best, box=True):
+        """Cull of :meth:`_actor_candidates` for rays from one ``origin``: cone test, or (origin
+        inside the sphere) the body-frame box when ``box``, else every ray."""
+        v = centers - origin
+        dist = np.linalg.norm(v, axis=1)
         for a in np.flatnonzero(dist - radii <= best.max()):
-            if dist[a] <= radii[a]:  # origin inside the sphere: test the body-frame box instead
-                idx = self._box_candidates(a, o[0], d)
-            else:  # cone test: ray within the sphere's half angle of the centre direction
+            if dist[a] <= radii[a]:  # origin inside the sphere
+                idx = self._box_candidates(a, origin, d) if box else np.arange(len(d))
+            else:  # cone test, one float32 mat-vec ((N,3)@(3,A) is oddly slow in OpenBLAS)
                 idx = np.flatnonzero(d32 @ (v[a] / dist[a]).astype(np.float32) >= self._cos_cone(radii[a] / dist[a]))
             yield a, idx[best[idx] >= dist[a] - radii[a]]
 
