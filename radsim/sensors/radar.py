@@ -1,0 +1,795 @@
+"""3+1D automotive radar detection model: exact ray returns in, sparse noisy detections out.
+
+The scene side (:class:`~radsim.sensors.returns.RadarReturns`) gives exact ray hits with their
+radial velocity, material and incidence. :class:`RadarModel` turns them into what a 3+1D radar
+reports, following the statistics of MATLAB's ``radarDataGenerator`` (the anchors are in
+``shared/reference/radar-model.md``; every parameter, default and source is in ``docs/radar.md``):
+
+1. **Field of view**: returns outside the azimuth / elevation FoV or the range limits are dropped.
+2. **RCS per ray**: an RCS *density* (m^2 of RCS per m^2 of cross-section seen by the beam) from
+   the material, the incidence angle and an optional class gain, times the ray's footprint
+   ``R^2 * dOmega`` (``dOmega = ray_az_step * ray_el_step * cos(el)``). An object's RCS is then
+   the sum over its rays and does not depend on how finely the scene was ray cast.
+3. **Resolution cells** in range, azimuth, elevation and Doppler. Angles are binned in direction
+   cosine (``sin az``, ``sin el``), as a planar array resolves them, so the azimuth cell widens
+   as ``1 / cos(az)`` off boresight (ARS548: 1.2 deg at boresight, 1.68 deg at 45 deg). All
+   returns in one cell add their power and become one detection at the power-weighted position;
+   the detection belongs to the object (instance) that brings most power to the cell.
+4. **SNR** from the radar equation ``SNR_dB = LoopGain + RCS_dBsm - 40 log10(R) + G_ant``, with
+   ``LoopGain`` set so that a reference RCS at a reference range is detected with the reference
+   probability, and a two-way antenna pattern ``G_ant = cos^n(az) cos^n(el)``.
+5. **Detection**: the cell's echo is simulated as a complex amplitude (Swerling 1: complex Gaussian,
+   i.e. an exponentially distributed power; Swerling 0: constant) plus unit complex Gaussian noise,
+   square-law detected against the threshold ``-ln(Pfa)``. For Swerling 1 this gives exactly
+   ``Pd = Pfa ** (1 / (1 + SNR))``. The reported RCS and SNR are the *measured* ones.
+6. **Multipath ghosts**: every cell is mirrored across each :class:`ReflectingPlane` (image
+   source of the radar -> wall -> target -> wall -> radar path) where that path is geometrically
+   valid (radar and target in front of the plane, specular point inside the reflecting patch),
+   with the RCS attenuated by ``ghost_loss_db`` and the Doppler of the mirror path; the ghost is
+   then detected like any cell (instance ``GHOST``).
+7. **Measurement noise** per dimension ``sigma^2 = (Delta / sqrt(2 SNR))^2 + (bias * Delta)^2``
+   with the cell's expected SNR (as MATLAB), ``Delta`` the local resolution.
+8. **Doppler aliasing** of the measured radial velocity into ``[-v_max, v_max)``; micro-Doppler
+   (``RadarReturns.micro_v_r``) added before Doppler binning.
+9. **False alarms**: a Poisson number ``Pfa * n_cells`` of noise detections, uniform over the
+   resolution-cell grid, with the power of noise that crossed the threshold (instance ``FALSE_ALARM``).
+10. **Report cap**: at most ``max_reports`` detections, the strongest by measured SNR.
+
+Everything is vectorised; cells are grouped with ``np.unique`` on integer cell keys.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from ..frame import FALSE_ALARM, GHOST, STATIC
+from ..geometry import inv_T
+from .returns import Material, RadarReturns, ReflectingPlane
+
+_DEG = math.pi / 180.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MaterialRCS:
+    """RCS density of one material as a function of the incidence angle ``theta`` (from the normal).
+
+    ``density(theta) = 10^(diffuse_db/10) * cos(theta)^diffuse_exponent
+    + 10^(specular_db/10) * exp(-(theta / specular_width)^2 / 2)``, in m^2 of RCS per m^2 of
+    beam cross-section (so a ray's RCS is ``density * R^2 * dOmega``). ``diffuse_exponent = 1``
+    is Lambert's law (``sigma0 = gamma cos^2 theta`` per unit surface area); 0 is a volume
+    scatterer (vegetation) or thin cylinders that scatter at any incidence.
+    """
+
+    diffuse_db: float
+    diffuse_exponent: float = 1.0
+    specular_db: float = -np.inf
+    specular_width_deg: float = 10.0
+
+
+def default_materials() -> dict[int, MaterialRCS]:
+    """The RCS-density table of the ``vod`` preset (see ``docs/radar.md`` for the reasoning)."""
+    return {
+        Material.ROAD: MaterialRCS(-26.0, 1.0),  # asphalt: sigma0 = gamma cos^2: -47..-55 dB at 2-5 deg grazing
+        Material.SIDEWALK: MaterialRCS(-17.0, 1.0),  # paving stones, rougher than asphalt
+        Material.CONCRETE: MaterialRCS(-13.0, 1.0, 8.0, 6.0),  # facades, curbs: specular at normal
+        Material.GLASS: MaterialRCS(-18.0, 1.0, 10.0, 4.0),  # smooth: weak diffuse, sharp specular
+        Material.METAL: MaterialRCS(-4.0, 1.0, 12.0, 10.0),  # car bodies (curved), poles, rails
+        Material.VEGETATION: MaterialRCS(-14.0, 0.0),  # volume scattering, no angular trend
+        Material.HUMAN: MaterialRCS(-7.0, 1.0, -3.0, 15.0),  # water-rich body: pedestrian ~ -8 dBsm
+        Material.BICYCLE: MaterialRCS(-2.0, 0.0),  # thin tubes and spokes scatter at any angle
+    }
+
+
+@dataclass
+class RadarConfig:
+    """Every parameter of the detection model. Defaults = the ``vod`` preset (ZF FRGen21 in VoD).
+
+    Sources: [M] MATLAB ``radarDataGenerator`` driving defaults; [V] VoD data and maintainers
+    (``shared/reference/vod-format.md``); [A] Continental ARS548 data sheet (the nearest published
+    3+1D radar; the FRGen21's resolutions are not published); [T] tuned in this project so that
+    ``urban`` scans look like VoD's. The full table with reasons is in ``docs/radar.md``.
+    """
+
+    # --- field of view and range limits -------------------------------------------------------
+    has_fov_limits: bool = True
+    az_fov_deg: float = 60.0  #: half FoV in azimuth [V: +-60 deg, maintainer, issue #40]
+    el_fov_deg: float = 15.0  #: half FoV in elevation [V: +-15 deg]
+    range_min_m: float = 1.0  #: [M: 1 m; VoD's nearest example point is 1.6 m]
+    range_max_m: float = 100.0  #: [V: example scans reach ~100 m]
+
+    # --- detection (radar equation and threshold) ---------------------------------------------
+    has_detection_loss: bool = True  #: False: every cell is detected (Pd = 1)
+    swerling: int = 1  #: 1: fluctuating (exponential power, scan to scan); 0: steady
+    pd_ref: float = 0.9  #: detection probability of the reference target [M]
+    rcs_ref_dbsm: float = 0.0  #: reference RCS [M]
+    range_ref_m: float = 60.0  #: reference range [T; M uses 100 m for a 150 m radar]
+    false_alarm_rate: float = 1e-7  #: Pfa per resolution cell [M range 1e-7..1e-3; T]
+    has_antenna_pattern: bool = True  #: two-way gain cos^n(az) cos^n(el)
+    antenna_pattern_exponent: float = 2.0  #: n (one cos per way, patch elements)
+
+    # --- resolution cells -----------------------------------------------------------------------
+    has_merging: bool = True  #: False: every return is its own detection
+    max_angles_per_rd_cell: int | None = 2  #: angle peaks resolved per range-Doppler cell [T]; None = any
+    angle_sidelobe_db: float = 25.0  #: weaker angle cells of the same range-Doppler cell are masked [T]
+    range_res_m: float = 0.22  #: [A]
+    az_res_deg: float = 1.2  #: at boresight, widens as 1/cos(az) [A: 1.2 deg, 1.68 deg at 45 deg]
+    el_res_deg: float = 2.3  #: [A]
+    v_res_mps: float = 0.234  #: Doppler resolution 2 v_max / 256 chirps
+
+    # --- measurement noise ----------------------------------------------------------------------
+    has_noise: bool = True
+    range_bias_fraction: float = 0.05  #: [M]
+    az_bias_fraction: float = 0.1  #: [M]
+    el_bias_fraction: float = 0.1  #: [M]
+    v_bias_fraction: float = 0.05  #: [M]
+
+    # --- Doppler --------------------------------------------------------------------------------
+    has_aliasing: bool = True
+    v_max_mps: float = 30.0  #: unambiguous interval [-v_max, v_max) [V: |v_r| up to 25.8 m/s seen]
+    has_micro_doppler: bool = True  #: add RadarReturns.micro_v_r (wheels, limbs)
+
+    # --- clutter --------------------------------------------------------------------------------
+    has_false_alarms: bool = True
+    has_ghosts: bool = True
+    ghost_loss_db: float = 10.0  #: two wall bounces, ~5 dB each at 77 GHz
+    ghost_min_plane_distance_m: float = 0.5  #: radar and target must be this far in front of the plane
+
+    # --- reporting ------------------------------------------------------------------------------
+    max_reports: int | None = 800  #: cap per scan by SNR [A: ARS548 reports up to 800]; None = no cap
+
+    # --- RCS model ------------------------------------------------------------------------------
+    materials: dict[int, MaterialRCS] = field(default_factory=default_materials)
+    class_gain_db: dict[str, float] = field(default_factory=dict)  #: extra RCS per VoD class
+    default_material: MaterialRCS = field(default_factory=lambda: MaterialRCS(-10.0, 1.0))
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the parameter and what is allowed."""
+        positive = ("az_fov_deg", "el_fov_deg", "range_max_m", "range_res_m", "az_res_deg", "el_res_deg",
+                    "v_res_mps", "v_max_mps", "range_ref_m")
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"RadarConfig.{name} must be > 0, got {v!r}")
+        if not (0 <= self.range_min_m < self.range_max_m):
+            raise ValueError(f"RadarConfig needs 0 <= range_min_m < range_max_m, got {self.range_min_m}, "
+                             f"{self.range_max_m}")
+        if not (self.az_fov_deg <= 90 and self.el_fov_deg < 90):
+            raise ValueError("RadarConfig.az_fov_deg must be <= 90 and el_fov_deg < 90 (half angles)")
+        if not (0 < self.false_alarm_rate < 1):
+            raise ValueError(f"RadarConfig.false_alarm_rate must be in (0, 1), got {self.false_alarm_rate}")
+        if not (self.false_alarm_rate < self.pd_ref < 1):
+            raise ValueError(f"RadarConfig.pd_ref must be in (false_alarm_rate, 1), got {self.pd_ref}")
+        if self.swerling not in (0, 1):
+            raise ValueError(f"RadarConfig.swerling must be 0 or 1, got {self.swerling}")
+        if self.max_reports is not None and self.max_reports < 0:
+            raise ValueError(f"RadarConfig.max_reports must be >= 0 or None, got {self.max_reports}")
+        for name in ("range_bias_fraction", "az_bias_fraction", "el_bias_fraction", "v_bias_fraction",
+                     "ghost_min_plane_distance_m", "antenna_pattern_exponent"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RadarConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+def _ideal() -> RadarConfig:
+    return RadarConfig(has_fov_limits=False, has_detection_loss=False, has_antenna_pattern=False,
+                       has_merging=False, max_angles_per_rd_cell=None, has_noise=False, has_aliasing=False, has_micro_doppler=False,
+                       has_false_alarms=False, has_ghosts=False, max_reports=None)
+
+
+_PRESETS = {
+    "vod": RadarConfig,
+    "ideal": _ideal,
+}
+PRESETS = tuple(_PRESETS)
+
+
+def radar_preset(name: str) -> RadarConfig:
+    """A fresh :class:`RadarConfig` for a named preset.
+
+    ``"vod"`` (default): tuned toward VoD's ZF FRGen21 scans. ``"ideal"``: no noise, no clutter,
+    no merging, no limits: every return becomes exactly one detection with its exact position,
+    radial velocity and instance.
+    """
+    try:
+        return _PRESETS[name]()
+    except KeyError:
+        raise ValueError(f"unknown radar preset {name!r}; presets: {', '.join(PRESETS)}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class RadarDetections:
+    """One radar scan's detections, radar frame. One row per detection.
+
+    Attributes:
+        xyz: (N, 3) measured position.
+        rcs_dbsm: (N,) measured RCS (dBsm), from the measured power and the radar equation.
+        v_r: (N,) measured radial velocity (VoD sign: negative approaching), aliased if enabled.
+        instance: (N,) int64: track id >= 0, ``STATIC``, ``FALSE_ALARM`` or ``GHOST``.
+        true_xyz: (N, 3) noise-free position: the power-weighted centre of the returns of the
+            detection's own object in its cell (the mirror position for ghosts; NaN for false alarms).
+        body_xyz: (N, 3) the same point in its object's frame (world frame for STATIC; NaN for
+            false alarms and ghosts).
+        snr_db: (N,) measured SNR (dB).
+        true_v_r: (N,) noise-free, unaliased radial velocity of the detection's own returns
+            (micro-Doppler included when on; mirror-path value for ghosts; NaN for false alarms).
+        object_index: (N,) int64 row in the world's object table of the dominant return (-1 for
+            false alarms and ghosts).
+        n_returns: (N,) int64 number of returns merged into the detection (0 for false alarms,
+            the source cell's count for ghosts).
+    """
+
+    xyz: np.ndarray
+    rcs_dbsm: np.ndarray
+    v_r: np.ndarray
+    instance: np.ndarray
+    true_xyz: np.ndarray
+    body_xyz: np.ndarray
+    snr_db: np.ndarray
+    true_v_r: np.ndarray
+    object_index: np.ndarray
+    n_returns: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.v_r)
+
+    @classmethod
+    def empty(cls) -> "RadarDetections":
+        z3, z = np.zeros((0, 3)), np.zeros(0)
+        zi = np.zeros(0, np.int64)
+        return cls(z3, z, z, zi, z3, z3, z, z, zi, zi)
+
+    def subset(self, index: np.ndarray) -> "RadarDetections":
+        """Rows selected by a boolean mask or an index array."""
+        return RadarDetections(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    @staticmethod
+    def concatenate(parts: list["RadarDetections"]) -> "RadarDetections":
+        return RadarDetections(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                                  for f in fields(RadarDetections)})
+
+
+# ---------------------------------------------------------------------------------------------
+# Model
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _Cells:
+    """Candidate detections before the detection draw (one row per resolution cell or ghost)."""
+
+    xyz: np.ndarray  # power-weighted position of everything in the cell
+    v: np.ndarray  # power-weighted (aliased when enabled) radial velocity of the cell
+    snr: np.ndarray  # expected SNR, linear
+    rcs: np.ndarray  # summed RCS (m^2)
+    instance: np.ndarray
+    true_xyz: np.ndarray
+    body_xyz: np.ndarray
+    true_v: np.ndarray
+    object_index: np.ndarray
+    n_returns: np.ndarray
+    v_point: np.ndarray | None = None  # (C, 3) mean point velocity, radar frame (for ghosts)
+    v_sensor: np.ndarray | None = None  # (3,) radar velocity, radar frame (for ghosts)
+
+
+def swerling1_pd(snr_linear, pfa: float):
+    """Swerling-1 single-look detection probability ``Pfa ** (1 / (1 + SNR))``."""
+    return np.power(pfa, 1.0 / (1.0 + np.asarray(snr_linear, dtype=np.float64)))
+
+
+def swerling0_pd(snr_linear, pfa: float):
+    """Steady-target (Swerling 0) detection probability, Marcum Q: ``Q1(sqrt(2 SNR), sqrt(-2 ln Pfa))``."""
+    from scipy.stats import ncx2
+
+    snr = np.asarray(snr_linear, dtype=np.float64)
+    return ncx2.sf(-2.0 * math.log(pfa), 2, 2.0 * snr)
+
+
+def required_snr_db(pd: float, pfa: float, swerling: int = 1) -> float:
+    """SNR (dB) at which a single look reaches detection probability ``pd`` at false-alarm rate ``pfa``."""
+    if swerling == 1:
+        return 10.0 * math.log10(math.log(pfa) / math.log(pd) - 1.0)
+    from scipy.optimize import brentq
+
+    s = brentq(lambda x: float(swerling0_pd(x, pfa)) - pd, 1e-6, 1e6, xtol=1e-12)
+    return 10.0 * math.log10(s)
+
+
+def _alias(v: np.ndarray, v_max: float) -> np.ndarray:
+    """Fold velocities into ``[-v_max, v_max)``: ``v - 2 v_max floor((v + v_max) / (2 v_max))``."""
+    span = 2.0 * v_max
+    return v - span * np.floor((v + v_max) * (1.0 / span))
+
+
+class RadarModel:
+    """Statistical 3+1D radar: :meth:`detect` turns one scan's returns into detections.
+
+    Args:
+        config: a :class:`RadarConfig` or a preset name (``"vod"``, ``"ideal"``).
+
+    Example::
+
+        model = RadarModel("vod")
+        det = model.detect(returns, rng, planes, T_world_radar, radar_velocity=v_radar)
+    """
+
+    def __init__(self, config: RadarConfig | str = "vod"):
+        self.config = radar_preset(config) if isinstance(config, str) else config
+        self.config.validate()
+        c = self.config
+        self.threshold = -math.log(c.false_alarm_rate)  # square-law threshold, noise power units
+        self.loop_gain_db = (required_snr_db(c.pd_ref, c.false_alarm_rate, c.swerling) - c.rcs_ref_dbsm
+                             + 40.0 * math.log10(c.range_ref_m))
+        self._loop_gain = 10.0 ** (self.loop_gain_db / 10.0)
+        self._du = c.az_res_deg * _DEG  # cell width in sin(az) (= az resolution at boresight)
+        self._dv_el = c.el_res_deg * _DEG  # cell width in sin(el)
+        mats = dict(c.materials)
+        n_mat = max(len(Material.NAMES), max(mats, default=0) + 1)
+        table = [mats.get(m, c.default_material) for m in range(n_mat)]
+        table.append(c.default_material)  # last row: any unknown material code
+        self._n_mat = n_mat  # number of known material codes
+        self._diff_t = np.array([10.0 ** (t.diffuse_db / 10.0) for t in table])
+        self._exp_t = np.array([float(t.diffuse_exponent) for t in table])
+        self._spec_t = np.array([10.0 ** (t.specular_db / 10.0) if np.isfinite(t.specular_db) else 0.0
+                                 for t in table])
+        self._width_t = np.array([max(t.specular_width_deg, 1e-6) * _DEG for t in table])
+        self._spec_cos_t = np.cos(np.minimum(6.0 * self._width_t, np.pi / 2))
+        self._cos_az_fov = math.cos(c.az_fov_deg * _DEG)
+        # expected SNR below which Pd < 1e-6 (ghost candidates below it are skipped)
+        self._ghost_min_snr = self._min_snr_for_pd(1e-6)
+        self._sin_el_fov = math.sin(c.el_fov_deg * _DEG)
+
+    def _min_snr_for_pd(self, pd: float) -> float:
+        c = self.config
+        if pd <= c.false_alarm_rate:
+            return 0.0
+        return 10.0 ** (required_snr_db(pd, c.false_alarm_rate, c.swerling) / 10.0)
+
+    # --- public helpers (also used by the tests) ----------------------------------------------
+    @property
+    def n_resolution_cells(self) -> float:
+        """Number of range x azimuth x elevation x Doppler cells inside the FoV and range limits."""
+        c = self.config
+        n_r = (c.range_max_m - c.range_min_m) / c.range_res_m
+        n_a = 2.0 * math.sin(c.az_fov_deg * _DEG) / self._du
+        n_e = 2.0 * math.sin(c.el_fov_deg * _DEG) / self._dv_el
+        n_d = 2.0 * c.v_max_mps / c.v_res_mps
+        return n_r * n_a * n_e * n_d
+
+    @property
+    def expected_false_alarms(self) -> float:
+        """Mean number of false alarms per scan, ``Pfa * n_resolution_cells`` (0 when switched off)."""
+        return self.config.false_alarm_rate * self.n_resolution_cells if self.config.has_false_alarms else 0.0
+
+    def antenna_gain(self, az: np.ndarray, el: np.ndarray) -> np.ndarray:
+        """Two-way antenna power gain (linear, 1 at boresight)."""
+        c = self.config
+        if not c.has_antenna_pattern:
+            return np.ones(np.broadcast(az, el).shape)
+        g = np.abs(np.cos(az) * np.cos(el))
+        return np.power(g, c.antenna_pattern_exponent)
+
+    def detection_probability(self, snr_linear) -> np.ndarray:
+        """Single-look Pd of a cell with expected SNR ``snr_linear`` under this configuration."""
+        c = self.config
+        if not c.has_detection_loss:
+            return np.ones(np.shape(snr_linear))
+        f = swerling1_pd if c.swerling == 1 else swerling0_pd
+        return f(snr_linear, c.false_alarm_rate)
+
+    def expected_snr_db(self, rcs_dbsm, range_m, az=0.0, el=0.0) -> np.ndarray:
+        """``LoopGain + RCS - 40 log10 R + G_ant(az, el)`` in dB."""
+        g = self.antenna_gain(np.asarray(az, dtype=float), np.asarray(el, dtype=float))
+        return self.loop_gain_db + np.asarray(rcs_dbsm) - 40.0 * np.log10(range_m) + 10.0 * np.log10(g)
+
+    def ray_rcs(self, returns: RadarReturns) -> np.ndarray:
+        """RCS (m^2, linear) of every return: density(material, incidence, class) x ray footprint."""
+        xyz = returns.xyz
+        r2 = np.einsum("ij,ij->i", xyz, xyz)
+        cos_el = np.sqrt(np.maximum(1.0 - xyz[:, 2] ** 2 / np.maximum(r2, 1e-300), 0.0))
+        solid_angle = returns.ray_az_step * returns.ray_el_step * cos_el
+        return self._density(returns.material, returns.cos_incidence, returns.cls) * r2 * solid_angle
+
+    def _density(self, material: np.ndarray, cos_inc: np.ndarray, cls: np.ndarray | None) -> np.ndarray:
+        """RCS density (m^2 per m^2 of beam cross-section) per return, see :class:`MaterialRCS`."""
+        m = np.asarray(material, dtype=np.int64)
+        known = (m >= 0) & (m < self._n_mat)
+        mi = m if known.all() else np.where(known, m, self._n_mat)  # last row = default
+        cos_inc = np.clip(np.abs(np.asarray(cos_inc, dtype=np.float64)), 0.0, 1.0)
+        e = self._exp_t[mi]
+        dens = self._diff_t[mi] * np.where(e == 1.0, cos_inc, 1.0)
+        odd = np.flatnonzero((e != 1.0) & (e != 0.0))
+        if len(odd):
+            dens[odd] = self._diff_t[mi[odd]] * np.power(cos_inc[odd], e[odd])
+        # specular lobe: only rays within 6 lobe widths of the normal contribute (exp(-18) beyond)
+        lobe = np.flatnonzero((self._spec_t[mi] > 0) & (cos_inc >= self._spec_cos_t[mi]))
+        if len(lobe):
+            ml = mi[lobe]
+            theta = np.arccos(cos_inc[lobe])
+            dens[lobe] += self._spec_t[ml] * np.exp(-0.5 * (theta / self._width_t[ml]) ** 2)
+        if self.config.class_gain_db and cls is not None and len(cls):
+            gain = np.ones(len(dens))
+            for name, g_db in self.config.class_gain_db.items():  # loop over classes, not points
+                gain[np.asarray(cls) == name] = 10.0 ** (g_db / 10.0)
+            dens *= gain
+        return dens
+
+    # --- the scan -----------------------------------------------------------------------------
+    def detect(self, returns: RadarReturns, rng: np.random.Generator,
+               planes: list[ReflectingPlane] | None = None, T_world_radar: np.ndarray | None = None,
+               radar_velocity: np.ndarray | None = None,
+               point_velocity: np.ndarray | None = None) -> RadarDetections:
+        """Detections of one scan.
+
+        Args:
+            returns: the exact ray returns of the scan (radar frame).
+            rng: the scan's generator (all randomness of the scan comes from it).
+            planes: reflecting planes (world frame) for multipath ghosts.
+            T_world_radar: radar pose at capture, to bring ``planes`` into the radar frame
+                (identity when None: the planes are then taken to be in the radar frame).
+            radar_velocity: (3,) the radar's velocity over ground, radar frame, for the Doppler of
+                ghosts. When None it is fitted from the STATIC returns (``v_r = -u . v``, exact for
+                noise-free returns).
+            point_velocity: (R, 3) each return's velocity over ground, radar frame, for exact ghost
+                Doppler of moving objects. When None, a moving point's velocity is taken along its
+                line of sight, ``u (v_r + u . v_radar)`` (exact for static points and for motion
+                along the line of sight).
+        """
+        c = self.config
+        cells = self._cells(returns, point_velocity, radar_velocity,
+                            need_v_point=bool(c.has_ghosts and planes))
+        if c.has_ghosts and planes:
+            ghosts = self._ghosts(cells, planes, T_world_radar)
+            if ghosts is not None:
+                cells = _concat_cells(cells, ghosts)
+        det = self._draw(cells, rng)
+        if c.has_false_alarms:
+            det = RadarDetections.concatenate([det, self._false_alarms(rng)])
+        if c.max_reports is not None and len(det) > c.max_reports:
+            keep = np.argpartition(-det.snr_db, c.max_reports - 1)[:c.max_reports] if c.max_reports else []
+            det = det.subset(np.sort(np.asarray(keep, dtype=np.int64)))
+        return det
+
+    # --- stages ---------------------------------------------------------------------------------
+    def _cells(self, returns: RadarReturns, point_velocity, radar_velocity, need_v_point: bool) -> _Cells:
+        """FoV cut, RCS, Doppler and the grouping of returns into resolution cells.
+
+        Returns are grouped by (cell, object): STATIC returns share one object (their body_xyz
+        is the world frame). Each group's power-weighted sums are taken in one sorted pass; the
+        cell is the sum of its groups and belongs to its strongest group.
+        """
+        c = self.config
+        xyz = np.asarray(returns.xyz, dtype=np.float64).reshape(-1, 3)
+        x, y, z = np.ascontiguousarray(xyz.T)  # contiguous columns are much faster to work on
+        rho = np.sqrt(x * x + y * y)
+        rng_m = np.sqrt(rho * rho + z * z)
+        keep = rng_m > 0
+        if c.has_fov_limits:
+            keep &= ((rng_m >= c.range_min_m) & (rng_m <= c.range_max_m) & (x >= self._cos_az_fov * rho)
+                     & (np.abs(z) <= self._sin_el_fov * rng_m))
+        idx = None if keep.all() else np.flatnonzero(keep)
+
+        def sel(a, dtype=None):
+            a = np.asarray(a) if dtype is None else np.asarray(a, dtype=dtype)
+            return a if idx is None else a[idx]
+
+        if idx is not None:
+            xyz, x, y, z, rho, rng_m = xyz[idx], x[idx], y[idx], z[idx], rho[idx], rng_m[idx]
+        n = len(rng_m)
+        instance = sel(returns.instance, np.int64)
+        object_index = sel(returns.object_index, np.int64)
+        v_true = sel(returns.v_r, np.float64)
+        if c.has_micro_doppler:
+            v_true = v_true + sel(returns.micro_v_r, np.float64)
+        v_meas = _alias(v_true, c.v_max_mps) if c.has_aliasing else v_true
+        inv_r = 1.0 / np.maximum(rng_m, 1e-12)
+        cls = sel(returns.cls) if c.class_gain_db else None
+        # ray RCS = density x footprint R^2 dOmega, dOmega = d_az d_el cos(el)
+        sigma = self._density(sel(returns.material), sel(returns.cos_incidence), cls) \
+            * (rng_m * rho) * (returns.ray_az_step * returns.ray_el_step)
+        w = sigma * inv_r ** 4  # received power / loop gain
+        if c.has_antenna_pattern:  # cos(az) cos(el) = x / R
+            g = np.abs(x) * inv_r
+            w *= g * g if c.antenna_pattern_exponent == 2.0 else np.power(g, c.antenna_pattern_exponent)
+
+        v_point = v_sensor = None
+        if need_v_point:
+            if radar_velocity is not None:
+                v_sensor = np.asarray(radar_velocity, dtype=np.float64).reshape(3)
+            else:
+                v_sensor = self._fit_radar_velocity(xyz * inv_r[:, None], v_true, instance)
+            if point_velocity is not None:
+                v_point = sel(np.asarray(point_velocity, dtype=np.float64).reshape(-1, 3))
+
+        if n == 0:
+            z3, z0, zi = np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
+            return _Cells(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z3 if need_v_point else None, v_sensor)
+        body = sel(returns.body_xyz, np.float64)
+        if not c.has_merging:
+            if need_v_point and v_point is None:  # velocity along the line of sight: exact for static points
+                u = xyz * inv_r[:, None]
+                v_point = u * (v_true + u @ v_sensor)[:, None]
+            return _Cells(xyz.copy(), v_meas, self._loop_gain * w, sigma, instance, xyz.copy(), body.copy(),
+                          v_true, object_index, np.ones(n, np.int64), v_point, v_sensor)
+
+        # Integer cell key per return: range x sin(az) x sin(el) x Doppler bins (spans of this scan).
+        sin_az = y / np.maximum(rho, 1e-300)
+        bins = [np.floor(rng_m * (1.0 / c.range_res_m)).astype(np.int64),
+                np.floor(sin_az * (1.0 / self._du)).astype(np.int64),
+                np.floor(z * inv_r * (1.0 / self._dv_el)).astype(np.int64)]
+        if c.has_aliasing:
+            n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))
+            bins.append(np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1))
+        else:
+            bins.append(np.floor(v_meas / c.v_res_mps).astype(np.int64))
+        # the object within the cell; STATIC returns share one group (world-frame body_xyz)
+        obj = np.where(instance == STATIC, -1, object_index)
+        bins.append(obj)
+        key = np.zeros(n, np.int64)
+        for b in bins:
+            lo = b.min()
+            key = key * (int(b.max() - lo) + 1) + (b - lo)
+        n_obj = int(obj.max() - obj.min()) + 1
+        order = np.argsort(key)
+        sk = key[order]
+        brk = np.empty(n, bool)
+        brk[0] = True
+        np.not_equal(sk[1:], sk[:-1], out=brk[1:])
+        gstart = np.flatnonzero(brk)  # group starts in sorted order
+        n_g = len(gstart)
+
+        ginv = np.empty(n, np.int64)
+        ginv[order] = np.cumsum(brk) - 1  # group of every return
+
+        # power-weighted sums per group (bincount is the fastest grouped sum in numpy)
+        def gsum(v):
+            return np.bincount(ginv, weights=v, minlength=n_g)
+
+        cols = [w, w * x, w * y, w * z, w * body[:, 0], w * body[:, 1], w * body[:, 2], w * v_meas, w * v_true]
+        if v_point is not None:
+            cols += [w * v_point[:, 0], w * v_point[:, 1], w * v_point[:, 2]]
+        cols.append(sigma)
+        G = np.stack([gsum(col) for col in cols], axis=1)  # (n_g, ncols)
+        gcount = np.diff(np.append(gstart, n))
+        rep = order[gstart]  # one member return per group (instance and object are shared)
+
+        gcell = sk[gstart] // n_obj
+        cbrk = np.empty(n_g, bool)
+        cbrk[0] = True
+        np.not_equal(gcell[1:], gcell[:-1], out=cbrk[1:])
+        cstart = np.flatnonzero(cbrk)
+        cell_of_group = np.cumsum(cbrk) - 1
+        n_c = len(cstart)
+        C = np.stack([np.bincount(cell_of_group, weights=G[:, k], minlength=n_c) for k in range(G.shape[1])],
+                     axis=1)  # (n_c, ncols): cell sums
+        gw = G[:, 0]
+        cmax = np.maximum.reduceat(gw, cstart)
+        cand = np.flatnonzero(gw >= cmax[cell_of_group])
+        first = np.empty(len(cand), bool)
+        first[0] = True
+        np.not_equal(cell_of_group[cand[1:]], cell_of_group[cand[:-1]], out=first[1:])
+        dom = cand[first]  # strongest group of each cell
+
+        if c.max_angles_per_rd_cell is not None:
+            # Angle finding resolves only a few peaks per range-Doppler cell: keep the strongest
+            # angle cells of each (range, Doppler) pair, and none masked by the strongest one's sidelobes.
+            r0 = rep[dom]
+            rd = (bins[0][r0] - bins[0].min()) * (int(bins[3].max() - bins[3].min()) + 1) + (bins[3][r0] - bins[3].min())
+            keep = _top_k_per_group(rd, C[:, 0], c.max_angles_per_rd_cell, 10.0 ** (-c.angle_sidelobe_db / 10.0))
+            C, dom = C[keep], dom[keep]
+            cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)[keep]
+        else:
+            cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)
+        cw = C[:, 0]
+        dw = gw[dom]
+        cxyz = C[:, 1:4] / cw[:, None]
+        if v_point is not None:
+            cell_v_point = C[:, 9:12] / cw[:, None]
+        elif need_v_point:  # the cell's velocity along its line of sight: exact for static cells
+            u = cxyz / np.linalg.norm(cxyz, axis=1, keepdims=True)
+            cell_v_point = u * (C[:, 8] / cw + u @ v_sensor)[:, None]
+        else:
+            cell_v_point = None
+        return _Cells(
+            xyz=cxyz, v=C[:, 7] / cw, snr=self._loop_gain * cw, rcs=C[:, -1],
+            instance=instance[rep[dom]], true_xyz=G[dom, 1:4] / dw[:, None], body_xyz=G[dom, 4:7] / dw[:, None],
+            true_v=G[dom, 8] / dw, object_index=object_index[rep[dom]],
+            n_returns=cell_count.astype(np.int64),
+            v_point=cell_v_point, v_sensor=v_sensor)
+
+    @staticmethod
+    def _fit_radar_velocity(u, v_r, instance) -> np.ndarray:
+        """Least-squares radar velocity from STATIC returns (``v_r = -u . v``); zeros if unobservable."""
+        st = instance == STATIC
+        if st.sum() >= 3:
+            A = -u[st]
+            sol, _, rank, _ = np.linalg.lstsq(A, v_r[st], rcond=None)
+            if rank == 3:
+                return sol
+        return np.zeros(3)
+
+    def _ghosts(self, cells: _Cells, planes: list[ReflectingPlane], T_world_radar) -> _Cells | None:
+        """Image-source ghosts of the cells across every reflecting plane (radar frame).
+
+        For a plane with unit normal ``n`` at signed distance ``s0`` from the radar, a cell at ``P``
+        (signed distance ``sP``, same side as the radar) has the image ``P' = P - 2 sP n``; the
+        radar -> wall -> target -> wall -> radar path appears at ``P'`` with range ``|P'|``
+        (longer than ``|P|``). The path is valid when the specular point, where the line from the
+        radar to ``P'`` crosses the plane, lies inside the reflecting patch. Its Doppler is
+        ``d . v_P - u' . v_radar`` with ``u'`` the unit vector to ``P'`` and ``d`` the unit vector
+        from the radar's mirror image to ``P`` (the time derivative of ``|P'|``).
+        Occlusion of the bounce paths is not modelled.
+        """
+        c = self.config
+        if len(cells.snr) == 0:
+            return None
+        T_rw = np.eye(4) if T_world_radar is None else inv_T(np.asarray(T_world_radar, dtype=np.float64))
+        R, t = T_rw[:3, :3], T_rw[:3, 3]
+        loss = 10.0 ** (-c.ghost_loss_db / 10.0)
+        dmin = c.ghost_min_plane_distance_m
+        # A ghost's expected SNR is at most LoopGain * rcs * loss / |P'|^4 (antenna gain <= 1):
+        # candidates below the SNR of Pd = 1e-6 are skipped (~1e-6 ghosts lost per candidate).
+        min_snr = self._ghost_min_snr if c.has_detection_loss else 0.0
+        strength = self._loop_gain * cells.rcs * loss  # = bound * R'^4
+        r_cell = np.linalg.norm(cells.xyz, axis=1)
+        src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)
+        if len(src) == 0:
+            return None
+        P_all = cells.xyz[src]
+        v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
+        parts = []  # (cell rows, image positions, ghost true v_r)
+        for pl in planes:  # few planes: loop over planes, vectorised over cells
+            n = R @ np.asarray(pl.normal, dtype=np.float64)
+            n /= np.linalg.norm(n)
+            p0 = R @ np.asarray(pl.point, dtype=np.float64) + t
+            ctr = R @ np.asarray(pl.center, dtype=np.float64) + t
+            along = R @ np.asarray(pl.along, dtype=np.float64)
+            up = np.cross(n, along)
+            half = np.asarray(pl.half_extent, dtype=np.float64)
+            s0 = -float(p0 @ n)  # signed distance of the radar from the plane
+            if abs(s0) < dmin:
+                continue
+            sP = P_all @ n + s0
+            ok = np.flatnonzero((sP * np.sign(s0) >= dmin))  # same side as the radar, off the plane
+            if len(ok) == 0:
+                continue
+            P, sP = P_all[ok], sP[ok]
+            img = P - 2.0 * sP[:, None] * n
+            rg = np.linalg.norm(img, axis=1)
+            keep = strength[src[ok]] >= min_snr * rg ** 4
+            lam = s0 / (s0 + sP)  # the specular point is lam * img
+            q = lam[:, None] * img - ctr
+            keep &= (np.abs(q @ along) <= half[0]) & (np.abs(q @ up) <= half[1])
+            if c.has_fov_limits:
+                keep &= ((rg >= c.range_min_m) & (rg <= c.range_max_m) & (img[:, 0] >= self._cos_az_fov *
+                         np.hypot(img[:, 0], img[:, 1])) & (np.abs(img[:, 2]) <= self._sin_el_fov * rg))
+            k = np.flatnonzero(keep)
+            if len(k) == 0:
+                continue
+            rows = src[ok[k]]
+            img, rg = img[k], rg[k]
+            d = P[k] + 2.0 * s0 * n  # from the radar's mirror image (-2 s0 n) to P
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            v_true = np.einsum("ik,ik->i", d, cells.v_point[rows]) - (img / rg[:, None]) @ v_s
+            parts.append((rows, img, v_true))
+        if not parts:
+            return None
+        rows = np.concatenate([p[0] for p in parts])
+        img = np.concatenate([p[1] for p in parts])
+        v_true = np.concatenate([p[2] for p in parts])
+        rg = np.linalg.norm(img, axis=1)
+        rcs = cells.rcs[rows] * loss
+        snr = self._loop_gain * rcs / rg ** 4
+        if c.has_antenna_pattern:
+            snr *= np.power(np.abs(img[:, 0]) / rg, c.antenna_pattern_exponent)
+        v_meas = _alias(v_true, c.v_max_mps) if c.has_aliasing else v_true
+        k = len(rows)
+        return _Cells(xyz=img, v=v_meas, snr=snr, rcs=rcs, instance=np.full(k, GHOST, np.int64),
+                      true_xyz=img.copy(), body_xyz=np.full((k, 3), np.nan), true_v=v_true,
+                      object_index=np.full(k, -1, np.int64), n_returns=cells.n_returns[rows],
+                      v_point=None, v_sensor=cells.v_sensor)
+
+    def _draw(self, cells: _Cells, rng: np.random.Generator) -> RadarDetections:
+        """Detection draw, measured power, measurement noise and aliasing of the candidate cells."""
+        c = self.config
+        m = len(cells.snr)
+        snr = cells.snr
+        if c.has_detection_loss:
+            # complex echo amplitude + unit complex noise, square-law detected
+            if c.swerling == 1:
+                power = (1.0 + snr) * rng.standard_exponential(m)
+            else:
+                a = rng.standard_normal((m, 2)) * math.sqrt(0.5)
+                power = (np.sqrt(snr) + a[:, 0]) ** 2 + a[:, 1] ** 2
+            hit = power > self.threshold
+            snr_meas = np.maximum(power - 1.0, 1e-3)
+        else:
+            hit = np.ones(m, bool)
+            snr_meas = snr.copy()
+        idx = np.flatnonzero(hit)
+        xyz, v, snr_mean, snr_meas = cells.xyz[idx], cells.v[idx], snr[idx], snr_meas[idx]
+        rg = np.linalg.norm(xyz, axis=1)
+        az = np.arctan2(xyz[:, 1], xyz[:, 0])
+        el = np.arcsin(np.clip(xyz[:, 2] / np.maximum(rg, 1e-12), -1.0, 1.0))
+        if c.has_noise and len(idx):
+            inv = 1.0 / np.sqrt(2.0 * np.maximum(snr_mean, 1e-12))
+            d_az = self._du / np.maximum(np.cos(az), 1e-3)  # local azimuth resolution
+            d_el = self._dv_el / np.maximum(np.cos(el), 1e-3)
+            noise = rng.standard_normal((len(idx), 4))
+            s_r = c.range_res_m * np.hypot(inv, c.range_bias_fraction)
+            s_a = d_az * np.hypot(inv, c.az_bias_fraction)
+            s_e = d_el * np.hypot(inv, c.el_bias_fraction)
+            s_v = c.v_res_mps * np.hypot(inv, c.v_bias_fraction)
+            rg = rg + s_r * noise[:, 0]
+            az = az + s_a * noise[:, 1]
+            el = el + s_e * noise[:, 2]
+            v = v + s_v * noise[:, 3]
+            rg = np.abs(rg)
+            ce = np.cos(el)
+            xyz = np.stack([rg * ce * np.cos(az), rg * ce * np.sin(az), rg * np.sin(el)], axis=1)
+            if c.has_aliasing:
+                v = _alias(v, c.v_max_mps)
+        g = self.antenna_gain(az, el)
+        snr_db = 10.0 * np.log10(snr_meas)
+        rcs_db = snr_db - self.loop_gain_db + 40.0 * np.log10(np.maximum(rg, 1e-9)) - 10.0 * np.log10(g)
+        return RadarDetections(
+            xyz=xyz, rcs_dbsm=rcs_db, v_r=v, instance=cells.instance[idx], true_xyz=cells.true_xyz[idx],
+            body_xyz=cells.body_xyz[idx], snr_db=snr_db, true_v_r=cells.true_v[idx],
+            object_index=cells.object_index[idx], n_returns=cells.n_returns[idx])
+
+    def _false_alarms(self, rng: np.random.Generator) -> RadarDetections:
+        """Noise detections: Poisson count, uniform over the cell grid, power of noise above threshold."""
+        c = self.config
+        k = int(rng.poisson(self.expected_false_alarms))
+        if k == 0:
+            return RadarDetections.empty()
+        u = rng.random((k, 4))
+        rg = c.range_min_m + (c.range_max_m - c.range_min_m) * u[:, 0]
+        az = np.arcsin((2.0 * u[:, 1] - 1.0) * math.sin(c.az_fov_deg * _DEG))
+        el = np.arcsin((2.0 * u[:, 2] - 1.0) * math.sin(c.el_fov_deg * _DEG))
+        v = (2.0 * u[:, 3] - 1.0) * c.v_max_mps
+        power = self.threshold + rng.standard_exponential(k)  # exponential noise power given > threshold
+        snr_db = 10.0 * np.log10(power - 1.0)
+        ce = np.cos(el)
+        xyz = np.stack([rg * ce * np.cos(az), rg * ce * np.sin(az), rg * np.sin(el)], axis=1)
+        rcs = snr_db - self.loop_gain_db + 40.0 * np.log10(rg) - 10.0 * np.log10(self.antenna_gain(az, el))
+        nan3 = np.full((k, 3), np.nan)
+        return RadarDetections(xyz=xyz, rcs_dbsm=rcs, v_r=v, instance=np.full(k, FALSE_ALARM, np.int64),
+                               true_xyz=nan3, body_xyz=nan3.copy(), snr_db=snr_db, true_v_r=np.full(k, np.nan),
+                               object_index=np.full(k, -1, np.int64), n_returns=np.zeros(k, np.int64))
+
+
+def _top_k_per_group(group: np.ndarray, power: np.ndarray, k: int, rel_floor: float) -> np.ndarray:
+    """Mask of the ``k`` strongest rows of each group, dropping rows below ``rel_floor`` x the group's max."""
+    order = np.lexsort((-power, group))
+    g = group[order]
+    start = np.empty(len(g), bool)
+    start[:1] = True
+    np.not_equal(g[1:], g[:-1], out=start[1:])
+    pos = np.arange(len(g))
+    first = np.maximum.accumulate(np.where(start, pos, 0))
+    rank = pos - first
+    p = power[order]
+    ok = (rank < k) & (p >= rel_floor * p[first])
+    keep = np.zeros(len(g), bool)
+    keep[order[ok]] = True
+    return keep
+
+
+def _concat_cells(a: _Cells, b: _Cells) -> _Cells:
+    out = {}
+    for f in fields(_Cells):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "v_sensor":
+            out[f.name] = x
+        else:
+            out[f.name] = None if (x is None or y is None) else np.concatenate([x, y])
+    return _Cells(**out)
+
+
+__all__ = ["MaterialRCS", "RadarConfig", "RadarDetections", "RadarModel", "radar_preset", "PRESETS",
+           "default_materials", "swerling1_pd", "swerling0_pd", "required_snr_db"]

@@ -1,0 +1,433 @@
+"""Radar detection model: exact behaviour of ``ideal`` and the statistics of every phenomenon.
+
+Returns are built by hand. Statistical tests draw many seeded scans and compare against the
+model's formulas with tolerances derived from the sampling distributions (binomial, chi-square,
+Poisson); each is set at a ~1e-4 false-failure level or lower and is deterministic for its seed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from radsim.frame import FALSE_ALARM, GHOST, STATIC
+from radsim.geometry import T_from_xyz_rpy, apply_T, inv_T, rotate
+from radsim.sensors.radar import (PRESETS, RadarConfig, RadarDetections, RadarModel, radar_preset,
+                                  required_snr_db, swerling1_pd)
+from radsim.sensors.returns import Material, RadarReturns, ReflectingPlane
+
+DEG = math.pi / 180
+
+
+def make_returns(xyz, v_r=0.0, instance=STATIC, material=Material.METAL, cos_inc=0.5, micro=0.0,
+                 az_step=0.2 * DEG, el_step=0.2 * DEG, object_index=None, cls="") -> RadarReturns:
+    xyz = np.atleast_2d(np.asarray(xyz, dtype=float)).reshape(-1, 3)
+    n = len(xyz)
+
+    def col(v, dtype=float):
+        return np.broadcast_to(np.asarray(v, dtype=dtype), (n,)).copy()
+
+    instance = col(instance, np.int64)
+    obj = np.arange(n) if object_index is None else col(object_index, np.int64)
+    u = xyz / np.maximum(np.linalg.norm(xyz, axis=1, keepdims=True), 1e-12)
+    return RadarReturns(xyz=xyz, v_r=col(v_r), instance=instance, object_index=obj, material=col(material, np.int64),
+                        cos_incidence=col(cos_inc), normal=-u, body_xyz=xyz + 100.0, cls=np.full(n, cls),
+                        micro_v_r=col(micro), ray_az_step=az_step, ray_el_step=el_step)
+
+
+def sph(r, az_deg, el_deg):
+    r, az, el = np.broadcast_arrays(np.asarray(r, float), np.asarray(az_deg, float) * DEG,
+                                    np.asarray(el_deg, float) * DEG)
+    return np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], axis=-1)
+
+
+def clean(**kw) -> RadarConfig:
+    """vod with the clutter switched off, for isolating one phenomenon."""
+    base = dict(has_false_alarms=False, has_ghosts=False, max_reports=None, has_micro_doppler=False,
+                has_antenna_pattern=False, max_angles_per_rd_cell=None)
+    base.update(kw)
+    return RadarConfig(**base)
+
+
+# --- presets and exactness -----------------------------------------------------------------------
+def test_presets():
+    assert set(PRESETS) >= {"vod", "ideal"}
+    assert radar_preset("vod") == RadarConfig()
+    with pytest.raises(ValueError, match="vod, ideal"):
+        radar_preset("carla")
+    with pytest.raises(ValueError, match="range_res_m"):
+        RadarModel(RadarConfig(range_res_m=0.0))
+
+
+def test_ideal_every_return_is_exactly_one_detection():
+    rng = np.random.default_rng(0)
+    n = 3000
+    xyz = sph(rng.uniform(0.5, 150, n), rng.uniform(-80, 80, n), rng.uniform(-20, 20, n))
+    ret = make_returns(xyz, v_r=rng.uniform(-60, 60, n), instance=rng.integers(-1, 20, n),
+                       material=rng.integers(0, 8, n), cos_inc=rng.uniform(0, 1, n), micro=rng.normal(0, 1, n))
+    det = RadarModel("ideal").detect(ret, np.random.default_rng(1))
+    assert len(det) == n
+    np.testing.assert_array_equal(det.xyz, ret.xyz)
+    np.testing.assert_array_equal(det.true_xyz, ret.xyz)
+    np.testing.assert_array_equal(det.body_xyz, ret.body_xyz)
+    np.testing.assert_array_equal(det.v_r, ret.v_r)  # no aliasing, no micro-Doppler in ideal
+    np.testing.assert_array_equal(det.instance, ret.instance)
+    np.testing.assert_array_equal(det.object_index, ret.object_index)
+    # the reported RCS is the return's own RCS
+    np.testing.assert_allclose(10 ** (det.rcs_dbsm / 10), RadarModel("ideal").ray_rcs(ret), rtol=1e-9)
+
+
+def test_reproducible_from_the_generator():
+    rng = np.random.default_rng(5)
+    xyz = sph(rng.uniform(3, 60, 2000), rng.uniform(-55, 55, 2000), rng.uniform(-10, 10, 2000))
+    ret = make_returns(xyz, v_r=rng.uniform(-5, 5, 2000))
+    m = RadarModel("vod")
+    a, b = m.detect(ret, np.random.default_rng(9)), m.detect(ret, np.random.default_rng(9))
+    for f in ("xyz", "v_r", "rcs_dbsm", "instance"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+# --- RCS and the radar equation -------------------------------------------------------------------
+def test_object_rcs_does_not_depend_on_ray_density():
+    """A plate at 20 m seen over 6 x 3 deg: the summed RCS is the same for a coarse and a fine ray grid."""
+    model = RadarModel("vod")
+    totals = []
+    for step in (0.5, 0.1):
+        az = -3.0 + step * (np.arange(round(6.0 / step)) + 0.5)
+        el = -1.5 + step * (np.arange(round(3.0 / step)) + 0.5)
+        A, E = np.meshgrid(az * DEG, el * DEG, indexing="ij")
+        d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+        xyz = d * (20.0 / d[:, :1])  # plate x = 20 m, facing the radar
+        ret = make_returns(xyz, cos_inc=d[:, 0], az_step=step * DEG, el_step=step * DEG)
+        totals.append(model.ray_rcs(ret).sum())
+    assert totals[0] == pytest.approx(totals[1], rel=0.02)
+
+
+def test_loop_gain_gives_reference_pd():
+    m = RadarModel("vod")
+    c = m.config
+    snr = 10 ** (m.expected_snr_db(c.rcs_ref_dbsm, c.range_ref_m) / 10)
+    assert m.detection_probability(snr) == pytest.approx(c.pd_ref, abs=1e-12)
+    # -12 dB per doubling of range
+    assert m.expected_snr_db(0.0, 2 * c.range_ref_m) - m.expected_snr_db(0.0, c.range_ref_m) == \
+        pytest.approx(-40 * math.log10(2))
+    m0 = RadarModel(RadarConfig(swerling=0))
+    snr0 = 10 ** (m0.expected_snr_db(c.rcs_ref_dbsm, c.range_ref_m) / 10)
+    assert m0.detection_probability(snr0) == pytest.approx(c.pd_ref, abs=1e-9)
+    assert required_snr_db(0.9, 1e-6) == pytest.approx(10 * math.log10(math.log(1e-6) / math.log(0.9) - 1))
+
+
+def test_detection_probability_follows_swerling1():
+    """Isolated returns over a range of SNRs: detection counts are binomial with p = Pfa^(1/(1+SNR))."""
+    cfg = clean(has_noise=False)
+    m = RadarModel(cfg)
+    r = np.geomspace(3, 99, 60)
+    ret = make_returns(sph(r, 0.0, 0.0), instance=np.arange(60), cos_inc=0.4, az_step=0.35 * DEG, el_step=0.35 * DEG)
+    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    p = swerling1_pd(snr, cfg.false_alarm_rate)
+    assert p.min() < 0.2 and p.max() > 0.95  # the test spans the whole curve
+    trials = 400
+    rng = np.random.default_rng(11)
+    hits = np.zeros(60)
+    for _ in range(trials):
+        det = m.detect(ret, rng)
+        hits[det.instance] += 1
+    # chi-square over the 60 independent binomials (variance floor keeps p ~ 1 cells finite)
+    z2 = (hits - trials * p) ** 2 / np.maximum(trials * p * (1 - p), 1.0)
+    assert z2.sum() < stats.chi2.ppf(1 - 1e-4, 60)
+    # and the overall count within 4 sigma
+    assert abs(hits.sum() - trials * p.sum()) < 4 * math.sqrt(trials * np.sum(p * (1 - p)))
+
+
+# --- measurement noise ----------------------------------------------------------------------------
+def test_noise_std_per_dimension_follows_sigma_formula():
+    cfg = clean(has_detection_loss=False, has_aliasing=False)
+    m = RadarModel(cfg)
+    r = np.repeat([6.0, 25.0, 70.0], 8)
+    az = np.tile([-50.0, -30, -10, 0, 10, 20, 40, 55], 3)
+    el = np.tile([-10.0, -4, 0, 3, 6, 9, 12, -12], 3)
+    xyz = sph(r, az, el)
+    n = len(xyz)
+    ret = make_returns(xyz, v_r=np.linspace(-8, 8, n), instance=np.arange(n), cos_inc=0.3,
+                       az_step=0.45 * DEG, el_step=0.45 * DEG)
+    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    assert 10 * np.log10(snr).min() < 8 and 10 * np.log10(snr).max() > 25  # resolution- and SNR-limited
+    inv = 1 / np.sqrt(2 * snr)
+    s_r = cfg.range_res_m * np.sqrt(inv ** 2 + cfg.range_bias_fraction ** 2)
+    s_a = cfg.az_res_deg * DEG / np.cos(az * DEG) * np.sqrt(inv ** 2 + cfg.az_bias_fraction ** 2)
+    s_e = cfg.el_res_deg * DEG / np.cos(el * DEG) * np.sqrt(inv ** 2 + cfg.el_bias_fraction ** 2)
+    s_v = cfg.v_res_mps * np.sqrt(inv ** 2 + cfg.v_bias_fraction ** 2)
+    rng = np.random.default_rng(3)
+    trials = 300
+    z = {k: [] for k in "raev"}
+    for _ in range(trials):
+        det = m.detect(ret, rng)
+        i = det.instance
+        rr = np.linalg.norm(det.xyz, axis=1)
+        z["r"].append((rr - r[i]) / s_r[i])
+        z["a"].append((np.arctan2(det.xyz[:, 1], det.xyz[:, 0]) - az[i] * DEG) / s_a[i])
+        z["e"].append((np.arcsin(det.xyz[:, 2] / rr) - el[i] * DEG) / s_e[i])
+        z["v"].append((det.v_r - ret.v_r[i]) / s_v[i])
+    N = trials * n
+    for k, v in z.items():
+        v = np.concatenate(v)
+        assert len(v) == N
+        # normalised errors are N(0, 1): mean z^2 ~ chi2_N / N, mean z ~ N(0, 1/N)
+        lo, hi = stats.chi2.ppf([1e-5, 1 - 1e-5], N) / N
+        assert lo < np.mean(v ** 2) < hi, k
+        assert abs(np.mean(v)) < 4.5 / math.sqrt(N), k
+
+
+def test_static_detections_match_sensor_velocity():
+    """Static points seen from a moving radar: v_r = -u . v_sensor, within the Doppler noise model."""
+    cfg = clean()
+    m = RadarModel(cfg)
+    rng = np.random.default_rng(8)
+    n = 400
+    xyz = sph(rng.uniform(3, 60, n), rng.uniform(-58, 58, n), rng.uniform(-12, 12, n))
+    v_sensor = np.array([6.0, -0.8, 0.1])  # forward plus the lateral lever-arm term of a yaw rate
+    u = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    ret = make_returns(xyz, v_r=-u @ v_sensor, instance=STATIC, cos_inc=0.8, object_index=0)
+    zs = []
+    for _ in range(20):
+        det = m.detect(ret, rng)
+        assert len(det) > 100 and np.all(det.instance == STATIC)
+        ut = det.true_xyz / np.linalg.norm(det.true_xyz, axis=1, keepdims=True)
+        # exact for single returns; a cell merging several returns averages v_r over them (~1e-4 m/s here)
+        np.testing.assert_allclose(det.true_v_r, -ut @ v_sensor, atol=1e-3)
+        snr = 10 ** (m.expected_snr_db(10 * np.log10(np.maximum(_cell_rcs(m, ret, det), 1e-30)),
+                                       np.linalg.norm(det.true_xyz, axis=1)) / 10)
+        s_v = cfg.v_res_mps * np.sqrt(1 / (2 * snr) + cfg.v_bias_fraction ** 2)
+        zs.append((det.v_r + ut @ v_sensor) / s_v)
+    zs = np.concatenate(zs)
+    lo, hi = stats.chi2.ppf([1e-5, 1 - 1e-5], len(zs)) / len(zs)
+    assert lo < np.mean(zs ** 2) < hi
+    # compensated with the measured direction: ~0 within a few tenths of a m/s
+    assert np.median(np.abs(det.v_r + (det.xyz / np.linalg.norm(det.xyz, axis=1, keepdims=True)) @ v_sensor)) < 0.3
+
+
+def _cell_rcs(m, ret, det):
+    """Summed RCS of the returns that were merged into each detection (by shared cell membership)."""
+    rcs = m.ray_rcs(ret)
+    # returns merged into a detection are those nearest its true position (cells are small and sparse here)
+    d = np.linalg.norm(ret.xyz[None, :, :] - det.true_xyz[:, None, :], axis=2)
+    out = np.zeros(len(det))
+    owner = np.argmin(d, axis=0)
+    near = d[owner, np.arange(len(ret))] < 0.5
+    np.add.at(out, owner[near], rcs[near])
+    return out
+
+
+# --- resolution cells -----------------------------------------------------------------------------
+def test_returns_in_one_cell_merge_power_weighted():
+    cfg = clean(has_noise=False, has_detection_loss=False)
+    m = RadarModel(cfg)
+    a, b = sph(20.03, 0.1, 0.1), sph(20.05, 0.3, 0.3)  # same range/az/el/Doppler cell
+    ret = make_returns(np.stack([a, b]), instance=[3, 7], object_index=[0, 1], cos_inc=[1.0, 0.2])
+    det = m.detect(ret, np.random.default_rng(0))
+    assert len(det) == 1
+    w = m.ray_rcs(ret) / np.linalg.norm(ret.xyz, axis=1) ** 4
+    np.testing.assert_allclose(det.xyz[0], (w[:, None] * ret.xyz).sum(0) / w.sum(), rtol=1e-12)
+    assert det.instance[0] == 3 and w[0] > w[1]  # the stronger object owns the detection
+    np.testing.assert_allclose(det.true_xyz[0], a)
+    assert det.n_returns[0] == 2
+    np.testing.assert_allclose(10 ** (det.rcs_dbsm[0] / 10), m.ray_rcs(ret).sum(), rtol=1e-3)
+    # a different Doppler separates them
+    ret2 = make_returns(np.stack([a, b]), v_r=[0.0, 1.0], instance=[3, 7], object_index=[0, 1])
+    assert len(m.detect(ret2, np.random.default_rng(0))) == 2
+
+
+def test_azimuth_cells_widen_off_boresight():
+    """A dense fan of returns over 12 deg at one range: it spans 12 cos(az0) / 1.2 azimuth cells."""
+    cfg = clean(has_noise=False, has_detection_loss=False)
+    m = RadarModel(cfg)
+    counts = {}
+    for az0 in (0.0, 45.0):
+        az = az0 + np.linspace(-6, 6, 2401)
+        ret = make_returns(sph(30.05, az, 0.5), cos_inc=0.5, object_index=0)
+        counts[az0] = len(m.detect(ret, np.random.default_rng(0)))
+        expected = (math.sin((az0 + 6) * DEG) - math.sin((az0 - 6) * DEG)) / (cfg.az_res_deg * DEG)
+        assert abs(counts[az0] - expected) <= 1.0, (az0, counts[az0], expected)
+    assert counts[45.0] < counts[0.0]
+
+
+def test_angle_peaks_limited_per_range_doppler_cell():
+    cfg = clean(has_noise=False, has_detection_loss=False, max_angles_per_rd_cell=2, angle_sidelobe_db=100)
+    m = RadarModel(cfg)
+    ret = make_returns(sph(30.05, np.linspace(-40, 40, 9), 0.0), cos_inc=np.linspace(0.1, 0.9, 9))
+    det = m.detect(ret, np.random.default_rng(0))
+    assert len(det) == 2
+    strongest = np.argsort(-m.ray_rcs(ret))[:2]
+    assert set(det.object_index) == set(strongest)
+
+
+# --- Doppler --------------------------------------------------------------------------------------
+def test_aliasing_folds_into_unambiguous_interval():
+    v_max = 20.0
+    cfg = replace(radar_preset("ideal"), has_aliasing=True, v_max_mps=v_max)
+    v = np.linspace(-95, 95, 381)
+    ret = make_returns(sph(np.linspace(5, 80, 381), 10.0, 0.0), v_r=v)
+    det = RadarModel(cfg).detect(ret, np.random.default_rng(0))
+    expected = v - 2 * v_max * np.floor((v + v_max) / (2 * v_max))
+    np.testing.assert_allclose(det.v_r, expected, atol=1e-9)
+    assert np.all((det.v_r >= -v_max) & (det.v_r < v_max))
+    np.testing.assert_allclose(det.true_v_r, v)  # the truth keeps the unaliased value
+    # velocities 2 v_max apart fall into one Doppler cell and merge
+    cfg2 = clean(has_noise=False, has_detection_loss=False, v_max_mps=v_max)
+    ret2 = make_returns(np.stack([sph(20.05, 0.2, 0.2)] * 2), v_r=[3.0, 3.0 + 2 * v_max], object_index=[0, 1])
+    det2 = RadarModel(cfg2).detect(ret2, np.random.default_rng(0))
+    assert len(det2) == 1 and det2.v_r[0] == pytest.approx(3.0)
+
+
+def test_micro_doppler_is_added_when_on():
+    xyz = sph(np.linspace(5, 40, 50), 0.0, 0.0)
+    ret = make_returns(xyz, v_r=2.0, micro=np.linspace(-1.5, 1.5, 50))
+    on = RadarModel(replace(radar_preset("ideal"), has_micro_doppler=True)).detect(ret, np.random.default_rng(0))
+    off = RadarModel("ideal").detect(ret, np.random.default_rng(0))
+    np.testing.assert_allclose(on.v_r, 2.0 + ret.micro_v_r)
+    np.testing.assert_allclose(off.v_r, 2.0)
+
+
+# --- false alarms -----------------------------------------------------------------------------------
+def test_false_alarm_counts_follow_configured_rate():
+    cfg = RadarConfig(false_alarm_rate=2e-7, has_ghosts=False, max_reports=None)
+    m = RadarModel(cfg)
+    n_cells = ((cfg.range_max_m - cfg.range_min_m) / cfg.range_res_m
+               * 2 * math.sin(cfg.az_fov_deg * DEG) / (cfg.az_res_deg * DEG)
+               * 2 * math.sin(cfg.el_fov_deg * DEG) / (cfg.el_res_deg * DEG)
+               * 2 * cfg.v_max_mps / cfg.v_res_mps)
+    lam = cfg.false_alarm_rate * n_cells
+    assert m.expected_false_alarms == pytest.approx(lam)
+    empty = make_returns(np.zeros((0, 3)))
+    rng = np.random.default_rng(4)
+    scans = 400
+    counts, ranges, vs = [], [], []
+    for _ in range(scans):
+        det = m.detect(empty, rng)
+        assert np.all(det.instance == FALSE_ALARM) and np.all(np.isnan(det.true_xyz))
+        counts.append(len(det))
+        ranges.append(np.linalg.norm(det.xyz, axis=1))
+        vs.append(det.v_r)
+    counts = np.array(counts)
+    total = counts.sum()
+    assert abs(total - scans * lam) < 4.5 * math.sqrt(scans * lam)  # Poisson(scans * lam)
+    # Poisson dispersion: sum (k - lam)^2 / lam ~ chi2(scans - 1)
+    disp = np.sum((counts - counts.mean()) ** 2) / counts.mean()
+    assert stats.chi2.ppf(1e-5, scans - 1) < disp < stats.chi2.ppf(1 - 1e-5, scans - 1)
+    # uniform over the cell grid: uniform in range and in radial velocity
+    for x, lo, hi in ((np.concatenate(ranges), cfg.range_min_m, cfg.range_max_m),
+                      (np.concatenate(vs), -cfg.v_max_mps, cfg.v_max_mps)):
+        h = np.histogram(x, bins=10, range=(lo, hi))[0]
+        assert h.sum() == total
+        assert stats.chisquare(h).pvalue > 1e-5
+    # noise above the threshold: measured SNR = threshold + Exp(1) - 1
+    assert det.snr_db.min() >= 10 * math.log10(-math.log(cfg.false_alarm_rate) - 1) - 1e-9
+
+
+# --- multipath ghosts -------------------------------------------------------------------------------
+def _facade(y=6.0):
+    return ReflectingPlane(point=np.array([0.0, y, 0.0]), normal=np.array([0.0, -1.0, 0.0]),
+                           center=np.array([30.0, y, 3.0]), half_extent=np.array([25.0, 5.0]),
+                           along=np.array([1.0, 0.0, 0.0]))
+
+
+def test_ghosts_are_mirror_images_of_real_returns():
+    """World-frame facade at y = 6 m; the radar is posed in the world, moving forward."""
+    T_wr = T_from_xyz_rpy([2.0, 1.0, 0.5], [0.0, 0.0, 0.15])
+    plane = _facade()
+    v_radar = np.array([5.0, 0.0, 0.0])  # radar frame
+    # static reflectors in the world between the radar and the facade, and two that cannot ghost
+    pw = np.array([[15.0, 2.0, 0.8], [25.0, -1.0, 1.5], [10.0, 4.0, 0.2], [40.0, 3.0, 2.0],
+                   [12.0, 8.0, 1.0],    # behind the facade: no ghost
+                   [140.0, 0.0, 1.0]])  # the specular point lies beyond the patch (x > 55 m): no ghost
+    p = apply_T(inv_T(T_wr), pw)
+    u = p / np.linalg.norm(p, axis=1, keepdims=True)
+    ret = make_returns(p, v_r=-u @ v_radar, cos_inc=1.0)
+    cfg = replace(radar_preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
+    det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar)
+    real, ghost = det.subset(det.instance != GHOST), det.subset(det.instance == GHOST)
+    assert len(real) == 6 and len(ghost) == 4
+    # mirror the world points across y = 6 and bring them into the radar frame
+    mw = pw[:4].copy()
+    mw[:, 1] = 2 * 6.0 - mw[:, 1]
+    expected = apply_T(inv_T(T_wr), mw)
+    np.testing.assert_allclose(ghost.xyz, expected, atol=1e-9)
+    np.testing.assert_allclose(ghost.true_xyz, expected, atol=1e-9)
+    assert np.all(np.isnan(ghost.body_xyz)) and np.all(ghost.object_index == -1)
+    # attenuated RCS, Doppler of the mirror path for static points: -u' . v_radar
+    np.testing.assert_allclose(ghost.rcs_dbsm, real.rcs_dbsm[:4] - 10.0, atol=1e-9)
+    ug = expected / np.linalg.norm(expected, axis=1, keepdims=True)
+    np.testing.assert_allclose(ghost.v_r, -ug @ v_radar, atol=1e-9)
+
+
+def test_ghost_doppler_of_a_moving_target_is_the_rate_of_the_mirror_path():
+    T_wr = T_from_xyz_rpy([0.0, 0.0, 0.6], [0.0, 0.0, -0.1])
+    plane = _facade(5.0)
+    v_radar_w = np.array([4.0, 0.5, 0.0])
+    pw, vw = np.array([20.0, 1.0, 1.0]), np.array([-6.0, 2.0, 0.0])
+    p, vp = apply_T(inv_T(T_wr), pw[None])[0], rotate(inv_T(T_wr), vw)
+    v_radar = rotate(inv_T(T_wr), v_radar_w)
+    u = p / np.linalg.norm(p)
+    ret = make_returns(p[None], v_r=(vp - v_radar) @ u, instance=4, cos_inc=1.0)
+    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar,
+                                 point_velocity=vp[None])
+    g = det.subset(det.instance == GHOST)
+    assert len(g) == 1
+
+    def ghost_range(t):  # |mirror(P(t)) - S(t)| in the world, plane fixed
+        q = pw + vw * t
+        q[1] = 2 * 5.0 - q[1]
+        return np.linalg.norm(q - (T_wr[:3, 3] + v_radar_w * t))
+    h = 1e-5
+    assert g.v_r[0] == pytest.approx((ghost_range(h) - ghost_range(-h)) / (2 * h), abs=1e-6)
+    # without the point velocity the model falls back to line-of-sight motion (documented approximation)
+    det2 = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar)
+    assert len(det2.subset(det2.instance == GHOST)) == 1
+
+
+def test_radar_velocity_fitted_from_static_returns_when_not_given():
+    plane = _facade()
+    rng = np.random.default_rng(2)
+    p = sph(rng.uniform(5, 40, 50), rng.uniform(-20, 20, 50), rng.uniform(-5, 5, 50))
+    v_radar = np.array([7.0, 0.3, 0.0])
+    u = p / np.linalg.norm(p, axis=1, keepdims=True)
+    ret = make_returns(p, v_r=-u @ v_radar)
+    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    a = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None, radar_velocity=v_radar)
+    b = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None)
+    np.testing.assert_allclose(a.v_r, b.v_r, atol=1e-9)
+
+
+# --- report cap and the vod preset ---------------------------------------------------------------
+def test_max_reports_keeps_the_strongest():
+    rng = np.random.default_rng(6)
+    xyz = sph(rng.uniform(3, 90, 3000), rng.uniform(-55, 55, 3000), rng.uniform(-12, 12, 3000))
+    ret = make_returns(xyz, v_r=rng.uniform(-10, 10, 3000), object_index=np.arange(3000))
+    full = RadarModel(clean()).detect(ret, np.random.default_rng(1))
+    capped = RadarModel(clean(max_reports=50)).detect(ret, np.random.default_rng(1))
+    assert len(full) > 50 and len(capped) == 50
+    assert capped.snr_db.min() >= np.sort(full.snr_db)[-50] - 1e-12
+
+
+def test_vod_preset_on_a_street_like_scene():
+    """Sanity of the default preset: RCS spread, ranges and counts of a plausible street scan."""
+    rng = np.random.default_rng(0)
+    n = 8000
+    # facade-like reflectors at 8 m either side plus a road patch ahead
+    x = rng.uniform(2, 90, n)
+    side = rng.choice([-8.0, 8.0], n)
+    zz = rng.uniform(-0.7, 12, n)
+    xyz = np.stack([x, side, zz], 1)
+    az_ok = np.abs(np.arctan2(xyz[:, 1], xyz[:, 0])) < 60 * DEG
+    xyz = xyz[az_ok]
+    u = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    ret = make_returns(xyz, v_r=-u @ np.array([5.0, 0, 0]), material=Material.CONCRETE, cos_inc=np.abs(u[:, 1]),
+                       az_step=0.5 * DEG, el_step=0.5 * DEG, object_index=0)
+    det = RadarModel("vod").detect(ret, np.random.default_rng(3))
+    assert 30 < len(det) <= RadarConfig().max_reports
+    assert np.all(np.isin(det.instance, [STATIC, FALSE_ALARM, GHOST]))
+    assert isinstance(det, RadarDetections) and det.xyz.shape == (len(det), 3)
