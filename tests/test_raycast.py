@@ -91,11 +91,15 @@ def primitives_scene(prims, actors=()):
 
 
 def sensor_rays(rng, n, single_origin=True):
-    """Rays from sensor heights inside the street, mostly hitting something."""
+    """Rays from sensor heights inside the street, mostly hitting something. ``single_origin``:
+    True (one origin), False (origins all over the street) or "sweep" (origins along 1.5 m, as a
+    rolling lidar sweep)."""
     az = rng.uniform(-np.pi, np.pi, n)
     el = rng.uniform(np.radians(-30), np.radians(15), n)
     d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
-    if single_origin:
+    if single_origin == "sweep":
+        return np.array([3.0, 0.5, 1.6]) + np.linspace(0, 1.5, n)[:, None] * [1.0, 0.2, 0.0], d
+    if single_origin is True:
         return np.array([3.0, 0.5, 1.6]), d
     o = np.stack([rng.uniform(-80, 80, n), rng.uniform(-3, 3, n), rng.uniform(0.5, 2.0, n)], axis=1)
     return o, d
@@ -206,7 +210,7 @@ def actor_poses(rng, n):
     T = np.tile(np.eye(4), (n, 1, 1))
     T[:, :3, :3] = Rotation.from_euler("zyx", np.stack([rng.uniform(-np.pi, np.pi, n),
                                                        rng.uniform(-0.1, 0.1, n), rng.uniform(-0.1, 0.1, n)], 1)).as_matrix()
-    T[:, :3, 3] = np.stack([rng.uniform(-40, 40, n), rng.uniform(-4, 4, n), np.full(n, 1.2)], axis=1)
+    T[:, :3, 3] = np.stack([rng.uniform(-25, 25, n), rng.uniform(-4, 4, n), np.full(n, 1.2)], axis=1)
     return T
 
 
@@ -224,7 +228,7 @@ def test_actors_follow_poses(street, backend, options):
         T = actor_poses(rng, len(sizes))
         caster.set_actor_poses(T)
         boxes = [Box(T[k, :3, 3], s, rotation=T[k, :3, :3]) for k, s in enumerate(sizes)]
-        for single in (True, False):
+        for single in (True, False, "sweep"):
             o, d = sensor_rays(rng, 6000, single)
             aim_at(rng, o, d, T[rng.integers(0, len(sizes), 3000), :3, 3] + rng.normal(0, 1.0, (3000, 3)))
             hits = caster.cast(o, d)
