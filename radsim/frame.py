@@ -138,6 +138,9 @@ class Truth:
     lidar_instance: np.ndarray  # (M,) int64 (empty when no lidar)
     objects: ObjectStates  # every labelled object's exact state at radar capture time
     T_world_ego: np.ndarray = field(default_factory=lambda: np.eye(4))  # at radar capture
+    # (M,) capture time of each lidar point: all lidar_time for a deskewed sweep (the default);
+    # with a rolling sweep each point is in the lidar frame of its own firing time
+    lidar_point_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass

@@ -155,7 +155,8 @@ class Simulator:
         obs = Observation(self.sequence, j, self.clock.delivery_time(j), radar, lidar, labels, rig.calibration,
                           poses, self.clock.radar_timestamp(j))
         truth = Truth(lidar_time=t_lidar, T_world_lidar=T_world_lidar,
-                      lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64), **rtruth)
+                      lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64),
+                      lidar_point_time=ltruth[3] if lidar is not None else np.zeros(0), **rtruth)
         return Frame(obs, truth)
 
     def radar_scan(self, j: int):
@@ -191,17 +192,31 @@ class Simulator:
         return t, self.scenario.ego.state(t).T_world_body[0] @ self.rig.T_ego_lidar
 
     def lidar_sweep(self, j: int):
-        """Lidar columns (M, 4) of frame ``j`` and (time, T_world_lidar, instance)."""
+        """Lidar columns (M, 4) of frame ``j`` and (time, T_world_lidar, instance, point times)."""
         t, T_world_lidar = self._lidar_pose(j)
+        rng = sensor_rng(self.seed, self.sequence, LIDAR_SENSOR_CODE, j)
+        if len(self.lidar.sector_offsets) == 1:
+            points, inst = self._lidar_cast(t, T_world_lidar, slice(None), rng)
+            return points, (t, T_world_lidar, inst, np.full(len(points), t))
+        parts = []  # rolling sweep: one cast per azimuth sector at its own time (a loop over sectors)
+        for k, dt in enumerate(self.lidar.sector_offsets):
+            ts = t + dt
+            T_k = self.scenario.ego.state(ts).T_world_body[0] @ self.rig.T_ego_lidar
+            pts, inst = self._lidar_cast(ts, T_k, np.flatnonzero(self.lidar.ray_sector == k), rng)
+            parts.append((pts, inst, np.full(len(pts), ts)))
+        points, inst, times = (np.concatenate(x) for x in zip(*parts))
+        return points, (t, T_world_lidar, inst, times)
+
+    def _lidar_cast(self, t, T_world_lidar, rays, rng):
+        """Points (lidar frame at ``t``) and instances of the rays ``rays`` fired at time ``t``."""
         R = T_world_lidar[:3, :3]
-        dirs_world = self.lidar.directions @ R.T
+        dirs_world = self.lidar.directions[rays] @ R.T
         hits = self.sensor.cast(t, T_world_lidar[:3, 3], dirs_world, max_range=self.lidar.config.max_range_m,
                                 kinematics=False)
         cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, dirs_world[hits.ray]))
-        points, valid = self.lidar.measure(hits.ray, hits.distance, cos_inc, hits.material,
-                                           sensor_rng(self.seed, self.sequence, LIDAR_SENSOR_CODE, j))
-        inst = self.scenario.instance_of_object[hits.object_index[valid]]
-        return points, (t, T_world_lidar, inst)
+        ray_index = np.arange(len(self.lidar))[rays][hits.ray]
+        points, valid = self.lidar.measure(ray_index, hits.distance, cos_inc, hits.material, rng)
+        return points, self.scenario.instance_of_object[hits.object_index[valid]]
 
 
 def _single_threaded_blas():

@@ -214,3 +214,34 @@ def test_odometry_chain_gives_exact_ego_motion_with_zero_noise():
 def test_bad_options_get_clear_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Simulator(**kwargs)
+
+
+def test_rolling_lidar_sweep_is_skewed_by_the_ego_motion():
+    """Rolling sweep: each point lies in the lidar frame of its own firing time, so mapping it with
+    the sweep stamp's pose is off by the sensor's displacement between the two instants."""
+    sim = Simulator("straight", seed=0, frames=5, radar="ideal", odometry="none",
+                    lidar_config={"sweep": "rolling", "range_noise_m": 0.0})
+    f = sim.frame(3)
+    tr = f.truth
+    times = tr.lidar_point_time
+    assert len(times) == len(f.lidar)
+    assert times.min() >= tr.lidar_time - 0.05 - 1e-9 and times.max() <= tr.lidar_time + 0.05 + 1e-9
+    xyz = f.lidar[:, :3].astype(np.float64)
+    T_own = sim.scenario.ego.state(times).T_world_body @ sim.rig.T_ego_lidar
+    correct = apply_T(T_own, xyz)
+    naive = apply_T(tr.T_world_lidar, xyz)
+    # straight road, constant 15 km/h: the skew is v * |t_point - t_stamp| along the road
+    v = sim.scenario.ego.state(tr.lidar_time).speed[0]
+    expected = v * np.abs(times - tr.lidar_time)
+    sel = expected > 0.05
+    np.testing.assert_allclose(np.linalg.norm(correct - naive, axis=1)[sel], expected[sel], rtol=1e-6)
+    # and the correctly mapped static points lie on the scene: a ray from the stamp's origin ends there
+    static = np.flatnonzero(tr.lidar_instance == STATIC)[::20]
+    origin = tr.T_world_lidar[:3, 3]
+    d = correct[static] - origin
+    dist = np.linalg.norm(d, axis=1)
+    sim.sensor.pose_actors(tr.lidar_time)
+    hits = sim.sensor.caster.cast(origin, d / dist[:, None])
+    visible = np.abs(hits.distance - dist) < 0.3
+    assert visible.mean() > 0.6
+    assert np.median(np.abs(hits.distance - dist)[visible]) < 1e-4

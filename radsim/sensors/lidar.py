@@ -30,6 +30,12 @@ class LidarConfig:
     max_range_m: float = 120.0
     range_noise_m: float = 0.02  # HDL-64E S3 spec: < 2 cm (1 sigma)
     reflectance_noise: float = 0.05  # relative (1 sigma)
+    # "deskewed": the whole sweep at one instant (VoD delivers motion-compensated sweeps);
+    # "rolling": the head spins once per sweep period, fired in ``rolling_sectors`` azimuth
+    # sectors at their own times, each point in the lidar frame of its firing time (raw skew)
+    sweep: str = "deskewed"
+    rolling_sectors: int = 36
+    rate_hz: float = 10.0
 
     def validate(self):
         if not (0 < self.azimuth_step_deg <= 10):
@@ -41,6 +47,10 @@ class LidarConfig:
                              f"{self.max_range_m}")
         if self.range_noise_m < 0 or self.reflectance_noise < 0:
             raise ValueError("LidarConfig: noise levels must be >= 0")
+        if self.sweep not in ("deskewed", "rolling"):
+            raise ValueError(f"LidarConfig.sweep must be 'deskewed' or 'rolling', got {self.sweep!r}")
+        if self.rolling_sectors < 1 or self.rate_hz <= 0:
+            raise ValueError("LidarConfig: rolling_sectors must be >= 1 and rate_hz > 0")
 
 
 class LidarModel:
@@ -54,6 +64,11 @@ class LidarModel:
         az = np.arange(n_az) * (2 * np.pi / n_az) - np.pi
         A, E = np.meshgrid(az, el, indexing="ij")  # column-major like a spinning sensor
         self.directions = xyz_from_spherical(np.ones(A.size), A.ravel(), E.ravel())  # (R, 3)
+        # rolling sweep: sector of each ray and the firing time of each sector relative to the
+        # sweep's stamp (the head turns from -pi to pi over one period, centred on the stamp)
+        S = self.config.rolling_sectors if self.config.sweep == "rolling" else 1
+        self.ray_sector = np.minimum((A.ravel() + np.pi) / (2 * np.pi) * S, S - 1).astype(np.int64)
+        self.sector_offsets = ((np.arange(S) + 0.5) / S - 0.5) / self.config.rate_hz if S > 1 else np.zeros(1)
 
     def __len__(self) -> int:
         return len(self.directions)
