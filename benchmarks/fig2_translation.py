@@ -1,0 +1,124 @@
+"""Fig. 2 of the paper, explained: per-frame longitudinal translation of every ego-motion method
+on ``straight`` at 15 km/h, beside the exact radar motion, for each timing model.
+
+Writes ``benchmarks/results/fig2_<model>.png`` per timing model and ``benchmarks/results/fig2.md``
+(amplitude and dominant period of each series, and the rank correlation of sCD with the exact
+error over scenarios and seeds).  Usage: ``python benchmarks/fig2_translation.py [--frames 40]``.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from accumulate.ego.score import score_methods
+from radsim.simulator import Simulator
+
+RESULTS = Path(__file__).resolve().parent / "results"
+METHODS = ["em-p", "em-g-lidar", "em-mg-lidar", "em-g-radar", "em-vrr", "em-kf", "em-oracle"]
+TIMING_MODELS = {
+    # VoD: poses and lidar at the 10 Hz tick, radar scan = nearest 13 Hz capture (within 40 ms)
+    "vod": {},
+    # an ideal pipeline: poses sampled at the radar capture instant
+    "poses-at-radar": {"pose_timing": "radar"},
+    # a 100 Hz odometry unit, sample nearest the radar capture, phase 5 ms
+    "odometry-100hz-radar": {"pose_timing": "odometry", "odometry_reference": "radar", "odometry_phase_s": 0.005},
+    # the radar's own stamps exposed to the methods (not available in VoD)
+    "stamps-exposed": {"expose_radar_timestamp": True},
+}
+
+
+def dominant_period(x: np.ndarray) -> float:
+    """Period (frames) of the strongest non-zero frequency of a series (inf for a flat one)."""
+    x = np.asarray(x, float) - np.mean(x)
+    if np.std(x) < 1e-4:
+        return float("inf")
+    spec = np.abs(np.fft.rfft(x))
+    k = 1 + int(np.argmax(spec[1:]))
+    return len(x) / k
+
+
+def series(per_frame, method, key="tx_m"):
+    return np.array([r[key] for r in per_frame if r["method"] == method and r[key] != ""], float)
+
+
+def plot(model, per_frame, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for m in METHODS:
+        frames = [r["frame"] for r in per_frame if r["method"] == m and r["tx_m"] != ""]
+        style = dict(color="k", lw=2.5, label="exact (radar captures)") if m == "em-oracle" else dict(lw=1.2, label=m)
+        ax.plot(frames, series(per_frame, m), marker=".", **style)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("longitudinal translation per frame (m)")
+    ax.set_title(f"straight, 15 km/h, timing model '{model}'")
+    ax.set_ylim(0.0, 0.9)
+    ax.legend(ncol=4, fontsize=8, loc="upper center")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def rank_correlation(scenarios=("straight", "urban"), seeds=(0, 1), frames=10):
+    """Spearman correlation between methods' mean sCD and mean exact translation error, per run."""
+    rows = []
+    for sc in scenarios:
+        for seed in seeds:
+            sim = Simulator(sc, seed=seed, frames=frames)
+            fr = [sim.frame(i) for i in range(len(sim))]
+            summary, _, _ = score_methods(fr, [m for m in METHODS if m != "em-oracle"] + ["em-so", "em-vrr-angle"])
+            ok = [s for s in summary if np.isfinite(s["scd_mean_m"]) and np.isfinite(s["rpe_trans_mean_m"])]
+            rho, _ = spearmanr([s["scd_mean_m"] for s in ok], [s["rpe_trans_mean_m"] for s in ok])
+            best_scd = min(ok, key=lambda s: s["scd_mean_m"])["method"]
+            best_rpe = min(ok, key=lambda s: s["rpe_trans_mean_m"])["method"]
+            rows.append((sc, seed, len(ok), rho, best_scd, best_rpe))
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--corr-frames", type=int, default=10)
+    args = ap.parse_args()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    lines = ["# Fig. 2 reproduced: per-frame longitudinal translation on `straight`, 15 km/h", "",
+             f"`python benchmarks/fig2_translation.py --frames {args.frames}`; {args.frames} frames, seed 0, "
+             "VoD-like radar, default lidar and odometry noise. Per method: mean, std (oscillation) and "
+             "dominant period (frames) of the per-frame forward translation; RPE = mean exact translation error.", ""]
+    t0 = time.time()
+    for model, timing in TIMING_MODELS.items():
+        sim = Simulator("straight", seed=0, frames=args.frames, speed_kmh=15.0, timing=timing)
+        fr = [sim.frame(i) for i in range(len(sim))]
+        _, per_frame, _ = score_methods(fr, METHODS, chamfer=False)
+        plot(model, per_frame, RESULTS / f"fig2_{model}.png")
+        dts = np.diff([f.truth.radar_capture_time for f in fr])
+        lines += [f"## timing model `{model}` ({timing or 'VoD defaults'})", "",
+                  f"![fig2 {model}](fig2_{model}.png)", "",
+                  f"radar scan intervals (ms): {', '.join(f'{1e3 * d:.0f}' for d in dts[:12])}, ...", "",
+                  "| method | mean (m) | std (m) | period (frames) | RPE mean (m) |", "|---|---|---|---|---|"]
+        for m in METHODS:
+            x = series(per_frame, m)
+            e = series(per_frame, m, "rpe_trans_m")
+            lines.append(f"| {m} | {x.mean():.3f} | {x.std():.3f} | {dominant_period(x):.1f} | {e.mean():.3f} |")
+        lines.append("")
+    corr = rank_correlation(frames=args.corr_frames)
+    lines += ["## Does sCD rank the methods as the exact error does?", "",
+              f"Spearman rank correlation between mean sCD and mean exact translation error over the methods "
+              f"({args.corr_frames} frames per run, VoD timing):", "",
+              "| scenario | seed | methods | Spearman rho | best by sCD | best by exact error |", "|---|---|---|---|---|---|"]
+    lines += [f"| {sc} | {seed} | {n} | {rho:.2f} | {bs} | {br} |" for sc, seed, n, rho, bs, br in corr]
+    lines += ["", f"mean rho: {np.mean([c[3] for c in corr]):.2f}; run time {time.time() - t0:.0f} s", ""]
+    (RESULTS / "fig2.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
