@@ -155,7 +155,8 @@ def time_backend(scene, poses, backend, frames, **options):
             rolling.append(t4 - t3)
     caster.close()
     ms = lambda x: 1e3 * float(np.median(x))  # noqa: E731
-    return {"build": 1e3 * build, "pose": ms(pose), "lidar": ms(lidar), "radar": ms(radar), "rolling": ms(rolling),
+    return {"build": 1e3 * build, "pose": ms(pose), "lidar": ms(lidar), "radar": ms(radar),
+            "rolling": ms(rolling) if backend == "embree" else None,
             "hit": float(h.hit.mean()), "actor_hit": float((h.actor >= 0).mean())}
 
 
@@ -178,6 +179,24 @@ def bare_embree(scene, frames):
     return 1e3 * float(np.median(times))
 
 
+def cross_check(scene, poses, t: float = 2.0) -> str:
+    """Embree against pybullet on one lidar sweep of the benchmark scene."""
+    lo, ld = lidar_rays()
+    o = lo + ego_position(t)
+    hits = []
+    for backend in ("embree", "pybullet"):
+        caster = make_caster(scene, backend=backend)
+        caster.set_actor_poses(poses(t))
+        hits.append(caster.cast(o, ld))
+        caster.close()
+    a, b = hits
+    same = a.object_index == b.object_index
+    dt = np.abs(a.distance - b.distance)[same & a.hit]
+    return (f"Embree vs pybullet on one lidar sweep of this scene: object ids agree on {100 * same.mean():.3f} % "
+            f"of rays; |distance difference| median {np.median(dt):.1e} m, 99.9 % {np.quantile(dt, 0.999):.1e} m, "
+            f"max {dt.max():.1e} m.")
+
+
 def machine() -> str:
     model = "unknown CPU"
     try:
@@ -187,7 +206,8 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{os.cpu_count()} cores (nproc), {model}, Python {platform.python_version()}, {platform.system()}"
+    load = ", 1-min load average at start %.1f (other jobs on the machine inflate every figure)" % os.getloadavg()[0]
+    return f"{os.cpu_count()} cores (nproc), {model}, Python {platform.python_version()}, {platform.system()}{load}"
 
 
 def main(argv=None):
@@ -220,10 +240,12 @@ def main(argv=None):
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows:
-        rolling = f"{r['rolling']:.1f}" if r["rolling"] > 1e-3 else "-"
+        rolling = "-" if r["rolling"] is None else f"{r['rolling']:.1f}"
         lines.append(f"| {name} | {r['build']:.1f} | {r['pose']:.3f} | {r['lidar']:.1f} | {r['radar']:.2f} "
                      f"| {rolling} | {100 * r['hit']:.1f} | {100 * r['actor_hit']:.1f} |")
     lines += ["", f"Bare embreex `run` on the static scene, same lidar rays, no wrapper: {bare:.1f} ms.", ""]
+    if not args.no_pybullet:
+        lines += [cross_check(scene, poses), ""]
     text = "\n".join(lines)
     print(text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -9,8 +9,9 @@ Layout
   the rays that can reach the actor into the body frame and casts them there, with the nearest
   hit so far as Embree's ``tfar``. The cull: the actor's bounding sphere must be reachable before
   the nearest hit so far; from one origin it is a cone test (one mat-vec per actor), from an
-  origin inside the sphere a slab test against the body-frame box, from many origins a
-  ray/sphere test. Moving actors therefore never rebuild anything:
+  origin inside the sphere a slab test against the body-frame box, from many origins the cone
+  test from one of them with the radius grown by the origins' spread, then the exact ray/sphere
+  test. Moving actors therefore never rebuild anything:
   :meth:`set_actor_poses` only stores the poses. (``actor_mode="rebuild"`` instead rebuilds one
   world-frame scene of all actors whenever the poses change; it is kept to compare against, see
   ``benchmarks/raycast_speed.py``.)
