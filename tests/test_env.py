@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import os
 import warnings
+from functools import partial
 from pathlib import Path
 
 import gymnasium
@@ -144,11 +146,12 @@ def test_reward_is_minus_the_relative_pose_error_of_the_exact_motion():
     E = T_from_vec6([0.0, 0.12, -0.16, 0.0, 0.03, 0.04])
     _, r, _, _, info = env.step(vec6_from_T(exact[2] @ E))
     assert info["trans_error_m"] == pytest.approx(0.2, abs=1e-9)
-    assert info["rot_error_rad"] == pytest.approx(0.05, abs=1e-9)
-    assert r == pytest.approx(-(0.2 + w * 0.05), abs=1e-9)
+    assert info["rot_error_rad"] == pytest.approx(0.05, abs=1e-8)
+    assert r == pytest.approx(-(0.2 + w * 0.05), abs=1e-7)
     # the last frame's estimate is scored on the terminating step
+    # (relative_pose_error takes an arccos of the trace: ~1e-8 rad resolution near zero)
     obs, r, term, trunc, info = env.step(vec6_from_T(exact[3]))
-    assert term and not trunc and r == pytest.approx(0.0, abs=1e-9)
+    assert term and not trunc and r == pytest.approx(0.0, abs=1e-6)
     assert info["frame_index"] == 3 and obs["timestamp"] == pytest.approx(0.3)
 
 
@@ -182,8 +185,8 @@ def test_sync_vector_env_padded():
 
 def test_async_vector_env_sequence_mode():
     venv = gymnasium.vector.AsyncVectorEnv(
-        [lambda: gymnasium.make("radsim/Straight-v0", frames=2, observation_mode="sequence")] * 2,
-        shared_memory=False, context="spawn")
+        [partial(gymnasium.make, "radsim:radsim/Straight-v0", frames=2, observation_mode="sequence")] * 2,
+        shared_memory=False, context="spawn")  # "radsim:" imports radsim (the ids) in each worker
     try:
         obs, info = venv.reset(seed=[3, 4])
         assert isinstance(obs["radar"], tuple) and len(obs["radar"]) == 2
@@ -204,11 +207,11 @@ def test_render_rgb_array_size():
 
 
 def test_bev_image_places_and_colours_points():
-    img = bev_image(np.array([[10.0, 0.0, 0.0], [10.0, 5.0, 0.0]]), np.array([-10.0, 10.0]),
-                    lidar_xyz=np.array([[0.0, -5.0, 0.0]]), boxes=np.array([[20.0, 0, 0, 4, 2, 1.5, 0.0]]),
+    img = bev_image(np.array([[10.5, -0.5, 0.0], [10.5, 4.5, 0.0]]), np.array([-10.0, 10.0]),
+                    lidar_xyz=np.array([[0.5, -5.5, 0.0]]), boxes=np.array([[20.0, 0, 0, 4, 2, 1.5, 0.0]]),
                     ego=False, extent=(0.0, 40.0, -20.0, 20.0), size=(40, 40), point_radius=0)
     assert img.shape == (40, 40, 3) and img.dtype == np.uint8
-    # x forward is up (row 40 - x), y left is left (column 20 - y); 1 m per pixel here
+    # x forward is up (row floor(40 - x)), y left is left (column floor(20 - y)); 1 m per pixel
     assert tuple(img[29, 20]) == (40, 110, 255)  # approaching: blue
     assert tuple(img[29, 15]) == (255, 50, 40)  # receding: red
     assert tuple(img[39, 25]) == (110, 110, 110)  # lidar grey
@@ -232,6 +235,7 @@ def test_to_observation_feeds_an_accumulate_estimator():
 
 def test_example_runs():
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "stream_env.py"), "--steps", "3",
-                          "--frames", "3"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+                          "--frames", "3"], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])})
     assert out.returncode == 0, out.stderr
     assert "mean reward" in out.stdout
