@@ -152,6 +152,8 @@ def _pad(frames: list[tuple], G: int, D: int):
 def _first_pass(ov, ig, idt, sc, min_overlap) -> np.ndarray:
     """True-positive scores: each GT takes the highest-scoring unassigned overlapping detection."""
     F, D, G = ov.shape
+    if D == 0 or G == 0:
+        return np.zeros(0)
     rows = np.arange(F)
     assigned = np.zeros((F, D), dtype=bool)
     tp_scores = []
@@ -177,6 +179,8 @@ def _second_pass(ov, ig, idt, sc, min_overlap, thresholds):
     assigned = np.zeros((F, T, D), dtype=bool)
     tp = np.zeros(T, np.int64)
     fn = np.zeros(T, np.int64)
+    if D == 0:  # no detections: every counted GT is a miss
+        return tp, tp.copy(), fn + int((ig == 0).sum())
     f_idx, t_idx = np.meshgrid(np.arange(F), np.arange(T), indexing="ij")
     for g in range(G):
         gi = ig[:, g]
