@@ -28,7 +28,9 @@ FRAME_COLUMNS = ("method", "frame", "reason", "tx_m", "ty_m", "tz_m", "yaw_deg",
 def run_method(name: str, frames, **options) -> tuple[list[EgoEstimate], float]:
     """Estimates of one method on the frames and its cost (ms per frame, wall clock)."""
     if name == BASELINE:
-        return [EgoEstimate(None, "first frame")] + [EgoEstimate(np.eye(4)) for _ in frames[1:]], 0.0
+        seq = [f.observation.sequence for f in frames]
+        return [EgoEstimate(np.eye(4)) if k and seq[k] == seq[k - 1] else EgoEstimate(None, "first frame")
+                for k in range(len(frames))], 0.0
     est = make_estimator(name, **options)
     inputs = frames if name == "em-oracle" else [f.observation for f in frames]
     t0 = time.perf_counter()
