@@ -15,8 +15,8 @@ from scipy import stats
 
 from radsim.frame import FALSE_ALARM, GHOST, STATIC
 from radsim.geometry import T_from_xyz_rpy, apply_T, inv_T, rotate
-from radsim.sensors.radar import (PRESETS, RadarConfig, RadarDetections, RadarModel, radar_preset,
-                                  required_snr_db, swerling1_pd)
+from radsim.sensors.radar import (PRESETS, MaterialRCS, RadarConfig, RadarDetections, RadarModel,
+                                  default_materials, radar_preset, required_snr_db, swerling1_pd)
 from radsim.sensors.returns import Material, RadarReturns, ReflectingPlane
 
 DEG = math.pi / 180
@@ -45,9 +45,15 @@ def sph(r, az_deg, el_deg):
 
 
 def clean(**kw) -> RadarConfig:
-    """vod with the clutter switched off, for isolating one phenomenon."""
+    """vod with the clutter switched off, for isolating one phenomenon.
+
+    The sensitivity and the metal RCS density are pinned here so that re-tuning the ``vod`` preset
+    does not move the SNR ranges these tests are built to span.
+    """
+    mats = default_materials()
+    mats[Material.METAL] = MaterialRCS(-4.0, 1.0, 12.0, 10.0)
     base = dict(has_false_alarms=False, has_ghosts=False, max_reports=None, has_micro_doppler=False,
-                has_antenna_pattern=False, max_angles_per_rd_cell=None)
+                has_antenna_pattern=False, max_angles_per_rd_cell=None, range_ref_m=60.0, materials=mats)
     base.update(kw)
     return RadarConfig(**base)
 

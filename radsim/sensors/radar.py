@@ -76,9 +76,9 @@ def default_materials() -> dict[int, MaterialRCS]:
     return {
         Material.ROAD: MaterialRCS(-26.0, 1.0),  # asphalt: sigma0 = gamma cos^2: -47..-55 dB at 2-5 deg grazing
         Material.SIDEWALK: MaterialRCS(-17.0, 1.0),  # paving stones, rougher than asphalt
-        Material.CONCRETE: MaterialRCS(-13.0, 1.0, 8.0, 6.0),  # facades, curbs: specular at normal
+        Material.CONCRETE: MaterialRCS(-11.0, 1.0, 8.0, 6.0),  # facades, curbs: specular at normal
         Material.GLASS: MaterialRCS(-18.0, 1.0, 10.0, 4.0),  # smooth: weak diffuse, sharp specular
-        Material.METAL: MaterialRCS(-4.0, 1.0, 12.0, 10.0),  # car bodies (curved), poles, rails
+        Material.METAL: MaterialRCS(-8.0, 1.0, 9.0, 10.0),  # car bodies (curved), poles, rails
         Material.VEGETATION: MaterialRCS(-14.0, 0.0),  # volume scattering, no angular trend
         Material.HUMAN: MaterialRCS(-7.0, 1.0, -3.0, 15.0),  # water-rich body: pedestrian ~ -8 dBsm
         Material.BICYCLE: MaterialRCS(-2.0, 0.0),  # thin tubes and spokes scatter at any angle
@@ -107,14 +107,14 @@ class RadarConfig:
     swerling: int = 1  #: 1: fluctuating (exponential power, scan to scan); 0: steady
     pd_ref: float = 0.9  #: detection probability of the reference target [M]
     rcs_ref_dbsm: float = 0.0  #: reference RCS [M]
-    range_ref_m: float = 60.0  #: reference range [T; M uses 100 m for a 150 m radar]
+    range_ref_m: float = 50.0  #: reference range [T: ~300 points/scan on urban; M uses 100 m]
     false_alarm_rate: float = 1e-7  #: Pfa per resolution cell [M range 1e-7..1e-3; T]
     has_antenna_pattern: bool = True  #: two-way gain cos^n(az) cos^n(el)
     antenna_pattern_exponent: float = 2.0  #: n (one cos per way, patch elements)
 
     # --- resolution cells -----------------------------------------------------------------------
     has_merging: bool = True  #: False: every return is its own detection
-    max_angles_per_rd_cell: int | None = 2  #: angle peaks resolved per range-Doppler cell [T]; None = any
+    max_angles_per_rd_cell: int | None = 1  #: angle peaks resolved per range-Doppler cell [T]; None = any
     angle_sidelobe_db: float = 25.0  #: weaker angle cells of the same range-Doppler cell are masked [T]
     range_res_m: float = 0.22  #: [A]
     az_res_deg: float = 1.2  #: at boresight, widens as 1/cos(az) [A: 1.2 deg, 1.68 deg at 45 deg]
@@ -641,47 +641,44 @@ class RadarModel:
             return None
         P_all = cells.xyz[src]
         v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
-        parts = []  # (cell rows, image positions, ghost true v_r)
-        for pl in planes:  # few planes: loop over planes, vectorised over cells
-            n = R @ np.asarray(pl.normal, dtype=np.float64)
-            n /= np.linalg.norm(n)
-            p0 = R @ np.asarray(pl.point, dtype=np.float64) + t
-            ctr = R @ np.asarray(pl.center, dtype=np.float64) + t
-            along = R @ np.asarray(pl.along, dtype=np.float64)
-            up = np.cross(n, along)
-            half = np.asarray(pl.half_extent, dtype=np.float64)
-            s0 = -float(p0 @ n)  # signed distance of the radar from the plane
-            if abs(s0) < dmin:
-                continue
-            sP = P_all @ n + s0
-            ok = np.flatnonzero((sP * np.sign(s0) >= dmin))  # same side as the radar, off the plane
-            if len(ok) == 0:
-                continue
-            P, sP = P_all[ok], sP[ok]
-            img = P - 2.0 * sP[:, None] * n
-            rg = np.linalg.norm(img, axis=1)
-            keep = strength[src[ok]] >= min_snr * rg ** 4
-            lam = s0 / (s0 + sP)  # the specular point is lam * img
-            q = lam[:, None] * img - ctr
-            keep &= (np.abs(q @ along) <= half[0]) & (np.abs(q @ up) <= half[1])
-            if c.has_fov_limits:
-                keep &= ((rg >= c.range_min_m) & (rg <= c.range_max_m) & (img[:, 0] >= self._cos_az_fov *
-                         np.hypot(img[:, 0], img[:, 1])) & (np.abs(img[:, 2]) <= self._sin_el_fov * rg))
-            k = np.flatnonzero(keep)
-            if len(k) == 0:
-                continue
-            rows = src[ok[k]]
-            img, rg = img[k], rg[k]
-            d = P[k] + 2.0 * s0 * n  # from the radar's mirror image (-2 s0 n) to P
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            v_true = np.einsum("ik,ik->i", d, cells.v_point[rows]) - (img / rg[:, None]) @ v_s
-            parts.append((rows, img, v_true))
-        if not parts:
+        # planes in the radar frame, stacked: (L, 3) normals etc.
+        n = np.stack([np.asarray(pl.normal, dtype=np.float64) for pl in planes]) @ R.T
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        p0 = np.stack([np.asarray(pl.point, dtype=np.float64) for pl in planes]) @ R.T + t
+        ctr = np.stack([np.asarray(pl.center, dtype=np.float64) for pl in planes]) @ R.T + t
+        along = np.stack([np.asarray(pl.along, dtype=np.float64) for pl in planes]) @ R.T
+        up = np.cross(n, along)
+        half = np.stack([np.asarray(pl.half_extent, dtype=np.float64) for pl in planes])
+        s0 = -np.einsum("lk,lk->l", p0, n)  # signed distance of the radar from each plane
+        S = P_all @ n.T + s0  # (C', L) signed distance of each cell from each plane
+        # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
+        r2 = np.einsum("ik,ik->i", P_all, P_all)
+        R2g = r2[:, None] + 4.0 * s0[None, :] * S
+        ok = (S * np.sign(s0)[None, :] >= dmin) & (np.abs(s0) >= dmin)[None, :] \
+            & (strength[src][:, None] >= min_snr * R2g ** 2)
+        ci, li = np.nonzero(ok)
+        if len(ci) == 0:
             return None
-        rows = np.concatenate([p[0] for p in parts])
-        img = np.concatenate([p[1] for p in parts])
-        v_true = np.concatenate([p[2] for p in parts])
+        sP = S[ci, li]
+        nl = n[li]
+        P = P_all[ci]
+        img = P - 2.0 * sP[:, None] * nl
+        lam = s0[li] / (s0[li] + sP)  # the specular point is lam * img
+        q = lam[:, None] * img - ctr[li]
+        keep = (np.abs(np.einsum("ik,ik->i", q, along[li])) <= half[li, 0]) & \
+               (np.abs(np.einsum("ik,ik->i", q, up[li])) <= half[li, 1])
+        if c.has_fov_limits:
+            rg = np.sqrt(R2g[ci, li])
+            keep &= ((rg >= c.range_min_m) & (rg <= c.range_max_m) & (img[:, 0] >= self._cos_az_fov *
+                     np.hypot(img[:, 0], img[:, 1])) & (np.abs(img[:, 2]) <= self._sin_el_fov * rg))
+        k = np.flatnonzero(keep)
+        if len(k) == 0:
+            return None
+        rows, img, P, nl, s0k = src[ci[k]], img[k], P[k], nl[k], s0[li[k]]
         rg = np.linalg.norm(img, axis=1)
+        d = P + 2.0 * s0k[:, None] * nl  # from the radar's mirror image (-2 s0 n) to P
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        v_true = np.einsum("ik,ik->i", d, cells.v_point[rows]) - (img / rg[:, None]) @ v_s
         rcs = cells.rcs[rows] * loss
         snr = self._loop_gain * rcs / rg ** 4
         if c.has_antenna_pattern:
