@@ -92,21 +92,15 @@ class RadarEgoMotionEnv(gymnasium.Env):
 
     A ``Dict`` (``observation_mode="padded"``, the default, for RL libraries):
 
-    =====================  ===========================================  ====================================
-    key                    space                                        content
-    =====================  ===========================================  ====================================
-    ``radar``              ``Box(-inf, inf, (max_points, 7), float32)``  the scan, VoD columns x, y, z, RCS,
-                                                                        v_r, v_r_compensated, time; radar
-                                                                        frame; rows >= num_points are 0
-    ``num_points``         ``Box(0, max_points, (), int64)``            valid rows of ``radar``
-    ``T_odom_camera``      ``Box(-inf, inf, (4, 4), float64)``          odometry pose (4x4 matrix) of the
-                                                                        camera, VoD's odom frame, noisy
-    ``T_camera_radar``     ``Box(-inf, inf, (4, 4), float64)``          radar extrinsics (constant)
-    ``timestamp``          ``Box(0, inf, (), float64)``                 delivery time (s)
-    ``lidar`` (lidar=True) ``Box(-inf, inf, (max_lidar_points, 4), f32)``  x, y, z, reflectance; lidar frame
-    ``num_lidar_points``   ``Box(0, max_lidar_points, (), int64)``      valid rows of ``lidar``
-    ``T_camera_lidar``     ``Box(-inf, inf, (4, 4), float64)``          lidar extrinsics (constant)
-    =====================  ===========================================  ====================================
+    * ``radar``: ``Box(-inf, inf, (max_points, 7), float32)``, the scan in VoD columns x, y, z,
+      RCS, v_r, v_r_compensated, time, radar frame; rows from ``num_points`` on are 0.
+    * ``num_points``: ``Box(0, max_points, (), int64)``, the valid rows of ``radar``.
+    * ``T_odom_camera``: ``Box(-inf, inf, (4, 4), float64)``, the odometry pose of the camera as a
+      4x4 matrix in VoD's odom frame (with the odometry noise model).
+    * ``T_camera_radar``: ``Box(-inf, inf, (4, 4), float64)``, the radar extrinsics (constant).
+    * ``timestamp``: ``Box(0, inf, (), float64)``, the delivery time (s).
+    * with ``lidar=True`` also ``lidar`` (``Box(-inf, inf, (max_lidar_points, 4), float32)``: x, y,
+      z, reflectance, lidar frame), ``num_lidar_points`` and ``T_camera_lidar``.
 
     With ``observation_mode="sequence"``, ``radar`` (and ``lidar``) are
     ``Sequence(Box(-inf, inf, (7,), float32), stack=True)``: an ``(N, 7)`` array of exactly the
