@@ -603,14 +603,18 @@ class RadarModel:
 
     @staticmethod
     def _fit_radar_velocity(u, v_r, instance) -> np.ndarray:
-        """Least-squares radar velocity from STATIC returns (``v_r = -u . v``); zeros if unobservable."""
+        """Least-squares radar velocity from STATIC returns (``v_r = -u . v``); zeros if unobservable.
+
+        Solved by the 3 x 3 normal equations (exact for noise-free returns, far cheaper than an SVD).
+        """
         st = instance == STATIC
-        if st.sum() >= 3:
-            A = -u[st]
-            sol, _, rank, _ = np.linalg.lstsq(A, v_r[st], rcond=None)
-            if rank == 3:
-                return sol
-        return np.zeros(3)
+        if st.sum() < 3:
+            return np.zeros(3)
+        A = u[st]
+        N = A.T @ A
+        if np.linalg.cond(N) > 1e8:
+            return np.zeros(3)
+        return -np.linalg.solve(N, A.T @ v_r[st])
 
     def _ghosts(self, cells: _Cells, planes: list[ReflectingPlane], T_world_radar) -> _Cells | None:
         """Image-source ghosts of the cells across every reflecting plane (radar frame).
