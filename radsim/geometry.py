@@ -70,8 +70,9 @@ def relative_pose_error(T_est: np.ndarray, T_gt: np.ndarray) -> tuple[np.ndarray
     """Translation (m) and rotation (rad) of ``inv(T_gt) @ T_est`` (KITTI-style RPE)."""
     E = inv_T(T_gt) @ np.asarray(T_est, dtype=np.float64)
     trans = np.linalg.norm(E[..., :3, 3], axis=-1)
-    cos = np.clip((np.trace(E[..., :3, :3], axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    return trans, np.arccos(cos)
+    # the rotation angle via the rotation vector: arccos((trace - 1) / 2) cannot resolve angles
+    # below ~1e-8 rad in float64
+    return trans, Rotation.from_matrix(E[..., :3, :3]).magnitude()
 
 
 def unit(v: np.ndarray) -> np.ndarray:
