@@ -1,0 +1,365 @@
+"""The paper's Tables 1-3 on a fixed synthetic benchmark, scored against exact truth.
+
+    python benchmarks/paper_tables.py [--frames 60] [--seeds 0 1] [--scenarios urban intersection] [--out DIR]
+
+The paper scores every method by detection mAP on VoD, where no ground-truth motion exists. Here
+the simulator knows the exact motion of the ego vehicle and of every object, so each table gets
+exact errors instead:
+
+- Table 1, ego-motion: sCD on static lidar points (the paper's metric), relative pose error
+  against the exact radar motion between captures, and the accumulation error of 5 scans
+  without dynamic correction (static and dynamic point error medians, tail fraction).
+- Table 2, horizons 1/3/5/8/10 with ``em-p``, without and with ``dyn-gt``, and the
+  ``em-oracle + dyn-oracle`` rows (the bound).
+- Table 3, dynamic correctors at 5 scans, with ``em-p`` and with ``em-oracle``.
+
+Detection mAP columns are left out: the detector is not part of this benchmark yet.
+
+Writes ``OUT/paper_tables.md`` (benchmark definition, machine, timing, the tables, what they
+show) and ``OUT/paper_table{1,2,3}.csv``, and prints the markdown. Same configuration, same
+numbers: the simulation is seeded, the benchmark's seed list is fixed.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from accumulate.ego import NEEDS_LIDAR
+from accumulate.ego.score import BASELINE, markdown_table, score_methods, write_csv
+from accumulate.scoring import score_accumulation
+from radsim.frame import Frame
+from radsim.simulator import Simulator
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+# --------------------------------------------------------------------------------------------
+# the benchmark
+# --------------------------------------------------------------------------------------------
+CONFIG = {
+    "scenarios": ["urban", "intersection"],
+    "seeds": [0, 1],
+    "frames": 60,  # per sequence (6 s at 10 Hz)
+    "radar": "vod",  # radar preset
+    "lidar": True,  # needed by em-g-lidar / em-mg-lidar and by sCD
+    "ego_methods": ["em-p", "em-g-lidar", "em-mg-lidar", "em-g-radar", "em-vrr", "em-vrr-angle",
+                    "em-so", "em-kf", "em-oracle"],
+    "scans": 5,  # Tables 1 and 3
+    "horizons": [1, 3, 5, 8, 10],  # Table 2
+    "table2_dyn": ["none", "dyn-gt"],  # with em-p
+    "table3_dyn": ["none", "dyn-gt", "dyn-vrr", "dyn-vkf", "dyn-oracle"],
+    "table3_ego": ["em-p", "em-oracle"],
+    "stamps_diagnostic": True,  # em-p again with the radar's capture stamps exposed
+}
+
+EXPOSED = "em-p (stamps exposed)"
+ORACLE = ("em-oracle", "dyn-oracle")
+T1_COLUMNS = ("method", "estimated", "frames", "scd_mean_m", "rpe_trans_median_m", "rpe_trans_mean_m",
+              "rpe_rot_median_deg", "rpe_rot_mean_deg", "static_err_median_m", "dynamic_err_median_m",
+              "tail_fraction", "ego_ms_per_frame")
+ACC_COLUMNS = ("ego", "dyn", "scans", "static_err_median_m", "static_err_p90_m", "dynamic_err_median_m",
+               "dynamic_err_p90_m", "tail_fraction", "dynamic_points", "ms_per_frame")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------------------------
+# data
+# --------------------------------------------------------------------------------------------
+def simulate(config) -> tuple[list[list[Frame]], list[dict]]:
+    """One sequence per (scenario, seed), each renumbered to its own ``sequence`` id.
+
+    The simulator is called as ``radsim score-ego --scenario S --seed K`` would (sequence 0); the
+    id is rewritten afterwards so that the pooled scoring never confuses two sequences' frames.
+    """
+    seqs, info = [], []
+    for scenario in config["scenarios"]:
+        for seed in config["seeds"]:
+            t0 = time.perf_counter()
+            sim = Simulator(scenario, seed=seed, frames=config["frames"], lidar=config["lidar"], radar=config["radar"])
+            k = len(seqs)
+            frames = [renumber(sim.frame(j), k) for j in range(len(sim))]
+            dt = time.perf_counter() - t0
+            seqs.append(frames)
+            info.append({"sequence": k, "scenario": scenario, "seed": seed, "frames": len(frames),
+                         "radar_points": int(np.mean([len(f.observation.radar) for f in frames])),
+                         "sim_s": dt})
+            log(f"simulated {scenario} seed {seed}: {len(frames)} frames in {dt:.1f} s")
+    return seqs, info
+
+
+def renumber(frame: Frame, sequence: int) -> Frame:
+    return Frame(dataclasses.replace(frame.observation, sequence=sequence), frame.truth)
+
+
+def with_capture_stamps(frames: list[Frame]) -> list[Frame]:
+    """The same frames with the radar's capture stamp exposed (what ``expose_radar_timestamp`` gives)."""
+    return [Frame(dataclasses.replace(f.observation, radar_timestamp=f.truth.radar_capture_time), f.truth)
+            for f in frames]
+
+
+# --------------------------------------------------------------------------------------------
+# scoring (library calls; this file only pools and formats)
+# --------------------------------------------------------------------------------------------
+def ego_scores(seqs, methods, chamfer: bool) -> dict[str, dict]:
+    """Pose error and sCD per method, pooled over the frames of every sequence."""
+    per_frame, ms = [], {}
+    for frames in seqs:
+        summary, rows, _ = score_methods(frames, methods, chamfer=chamfer)
+        per_frame += rows
+        for s in summary:
+            ms.setdefault(s["method"], []).append((s["ms_per_frame"], len(frames)))
+    out = {}
+    for name in dict.fromkeys(r["method"] for r in per_frame):
+        rows = [r for r in per_frame if r["method"] == name]
+        col = lambda key: np.array([r[key] for r in rows if r[key] != ""], float)  # noqa: E731
+        t, r, s = col("rpe_trans_m"), col("rpe_rot_deg"), col("scd_m")
+        out[name] = {
+            "estimated": sum(not r["reason"] for r in rows), "frames": len(rows),
+            "scd_mean_m": nanstat(s, np.nanmean), "rpe_trans_median_m": nanstat(t, np.median),
+            "rpe_trans_mean_m": nanstat(t, np.mean), "rpe_rot_median_deg": nanstat(r, np.median),
+            "rpe_rot_mean_deg": nanstat(r, np.mean),
+            "ego_ms_per_frame": sum(m * n for m, n in ms[name]) / sum(n for _, n in ms[name]),
+        }
+    return out
+
+
+def nanstat(x, fn) -> float:
+    return float(fn(x)) if len(x) and np.isfinite(x).any() else float("nan")
+
+
+def accumulation(seqs, egos, dyns, scans) -> list[dict]:
+    rows = score_accumulation(seqs, egos=egos, dyns=dyns, scans=scans)
+    return [{k: r[k] for k in ACC_COLUMNS} for r in rows]
+
+
+def pick(rows, ego, dyn, scans) -> dict:
+    return next(r for r in rows if (r["ego"], r["dyn"], r["scans"]) == (ego, dyn, scans))
+
+
+# --------------------------------------------------------------------------------------------
+# tables
+# --------------------------------------------------------------------------------------------
+def table1(seqs, config) -> list[dict]:
+    has_lidar = all(f.observation.lidar is not None for s in seqs for f in s)
+    methods = [m for m in config["ego_methods"] if has_lidar or m not in NEEDS_LIDAR]
+    ego = ego_scores(seqs, methods, chamfer=has_lidar)
+    acc = accumulation(seqs, [BASELINE] + methods, ["none"], config["scans"])
+    order = [BASELINE] + methods
+    if config.get("stamps_diagnostic") and "em-p" in methods:
+        exposed = [with_capture_stamps(s) for s in seqs]
+        ego[EXPOSED] = ego_scores(exposed, ["em-p"], chamfer=has_lidar)["em-p"]
+        acc += [dict(r, ego=EXPOSED) for r in accumulation(exposed, ["em-p"], ["none"], config["scans"])]
+        order.append(EXPOSED)
+    rows = []
+    for name in order:
+        a = pick(acc, name, "none", config["scans"])
+        rows.append({"method": name, **ego[name], **{k: a[k] for k in
+                     ("static_err_median_m", "dynamic_err_median_m", "tail_fraction")}})
+    for m in config["ego_methods"]:
+        if m not in methods:
+            rows.append({"method": m, **dict.fromkeys(T1_COLUMNS[1:], float("nan")), "estimated": "not run (no lidar)"})
+    return rows
+
+
+def table2(seqs, config) -> list[dict]:
+    rows = accumulation(seqs, ["em-p"], config["table2_dyn"], config["horizons"])
+    rows += accumulation(seqs, [ORACLE[0]], [ORACLE[1]], config["horizons"])
+    return rows
+
+
+def table3(seqs, config) -> list[dict]:
+    rows = accumulation(seqs, config["table3_ego"], config["table3_dyn"], config["scans"])
+    key = {(e, d): i for i, (e, d) in enumerate((e, d) for e in config["table3_ego"] for d in config["table3_dyn"])}
+    return sorted(rows, key=lambda r: key[(r["ego"], r["dyn"])])
+
+
+# --------------------------------------------------------------------------------------------
+# report
+# --------------------------------------------------------------------------------------------
+def machine() -> dict:
+    cpu = platform.processor() or "unknown"
+    try:
+        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"nproc": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+            "cpu": cpu, "python": platform.python_version(), "load_1min_at_start": load}
+
+
+def findings(t1, t2, t3, config) -> list[str]:
+    """Sentences read off the numbers (so that a rerun keeps text and tables consistent)."""
+    out = []
+    by = {r["method"]: r for r in t1}
+    real = [r for r in t1 if r["method"] not in (BASELINE, EXPOSED, "em-oracle")
+            and np.isfinite(r["scd_mean_m"]) and np.isfinite(r["rpe_trans_median_m"])]
+    if len(real) >= 3:
+        rho = spearmanr([r["scd_mean_m"] for r in real], [r["rpe_trans_median_m"] for r in real])[0]
+        rho_s = spearmanr([r["scd_mean_m"] for r in real], [r["static_err_median_m"] for r in real])[0]
+        best_scd = min(real, key=lambda r: r["scd_mean_m"])["method"]
+        best_rpe = min(real, key=lambda r: r["rpe_trans_median_m"])["method"]
+        o = by.get("em-oracle", {})
+        out.append(
+            f"**sCD vs exact error.** Over the {len(real)} estimated methods the rank correlation of sCD with "
+            f"the exact translation error is {rho:+.2f} (with the 5-scan static error {rho_s:+.2f}); the lowest "
+            f"sCD is {best_scd}'s, the lowest exact error {best_rpe}'s. The exact motion itself (em-oracle) has "
+            f"sCD {o.get('scd_mean_m', float('nan')):.3f} m against {min(r['scd_mean_m'] for r in real):.3f} m "
+            f"for the best estimate: sCD compares lidar sweeps taken at the 10 Hz ticks, so it rewards the "
+            f"motion between ticks, not the motion between the radar captures that accumulation needs.")
+    if "em-p" in by and EXPOSED in by:
+        p, e = by["em-p"], by[EXPOSED]
+        share = 1 - e["rpe_trans_median_m"] / p["rpe_trans_median_m"]
+        out.append(
+            f"**em-p and the 13/10 Hz timing.** em-p's median translation error is {p['rpe_trans_median_m']:.3f} m "
+            f"per frame with VoD's timing and {e['rpe_trans_median_m']:.3f} m when the radar's capture stamps are "
+            f"exposed and the pose motion is rescaled to the capture interval: {100 * share:.0f} % of the error "
+            f"is the timing mismatch, the rest odometry noise. Static points of 5 accumulated scans: "
+            f"{p['static_err_median_m']:.3f} m vs {e['static_err_median_m']:.3f} m.")
+    try:
+        n5 = pick(t2, "em-p", "none", config["scans"])
+        g5 = pick(t2, "em-p", "dyn-gt", config["scans"])
+        nmax = pick(t2, "em-p", "none", max(config["horizons"]))
+        gmax = pick(t2, "em-p", "dyn-gt", max(config["horizons"]))
+        o5 = pick(t2, *ORACLE, config["scans"])
+        out.append(
+            f"**Horizon and dyn-gt.** Without dynamic correction the tail fraction grows with the horizon "
+            f"({n5['tail_fraction']:.2f} at {config['scans']} scans, {nmax['tail_fraction']:.2f} at "
+            f"{max(config['horizons'])}) and so does the dynamic error ({n5['dynamic_err_median_m']:.2f} m, "
+            f"{nmax['dynamic_err_median_m']:.2f} m median). dyn-gt cuts the tails to {g5['tail_fraction']:.2f} "
+            f"and {gmax['tail_fraction']:.2f} (dynamic error {g5['dynamic_err_median_m']:.2f} m, "
+            f"{gmax['dynamic_err_median_m']:.2f} m) but does not remove them: labels are boxed at the lidar tick "
+            f"while the radar captures up to ~38 ms off it, and points just outside a box are not moved. "
+            f"The bound (em-oracle + dyn-oracle) has zero motion error "
+            f"({o5['static_err_median_m']:.1e} m / {o5['dynamic_err_median_m']:.1e} m) and a tail fraction of "
+            f"{o5['tail_fraction']:.3f}: radar noise alone puts that share of points outside the 0.2 m box margin.")
+    except StopIteration:
+        pass
+    try:
+        ego3 = config["table3_ego"][0]
+        rows = [r for r in t3 if r["ego"] == ego3 and r["dyn"] not in ("dyn-oracle",)]
+        best = min(rows, key=lambda r: r["tail_fraction"])
+        vrr = pick(t3, ego3, "dyn-vrr", config["scans"])
+        out.append(
+            f"**Correctors (Table 3, {ego3}).** Fewest tails: {best['dyn']} ({best['tail_fraction']:.2f}). "
+            f"dyn-vrr, which moves points along the line of sight only, leaves a dynamic error of "
+            f"{vrr['dynamic_err_median_m']:.2f} m and a tail fraction of {vrr['tail_fraction']:.2f}: most motion in "
+            f"these scenes is crossing or oblique, and the tangential part is invisible to v_r.")
+    except (StopIteration, ValueError):
+        pass
+    return out
+
+
+def fmt_table(rows, columns) -> str:
+    return markdown_table([{c: r.get(c, "") for c in columns} for r in rows], columns)
+
+
+def render(config, info, mach, timing, t1, t2, t3) -> str:
+    seq_lines = "\n".join(f"| {i['sequence']} | {i['scenario']} | {i['seed']} | {i['frames']} | {i['radar_points']} "
+                          f"| {i['sim_s']:.1f} |" for i in info)
+    n_frames = sum(i["frames"] for i in info)
+    parts = [
+        "# The paper's tables on synthetic data",
+        "",
+        "Produced by `python benchmarks/paper_tables.py`. All errors are against the simulator's exact truth.",
+        "Detection mAP columns (the paper's main metric) are **not available yet**: the detector is not part "
+        "of this benchmark; they join when it lands.",
+        "",
+        "## Benchmark",
+        "",
+        f"- Scenarios {', '.join(config['scenarios'])}; seeds {config['seeds']} (fixed); {config['frames']} frames "
+        f"per sequence at 10 Hz; {len(info)} sequences, {n_frames} frames in all.",
+        f"- Radar preset `{config['radar']}`, VoD timing (radar captured at ~13 Hz, delivered at the 10 Hz lidar "
+        f"tick, capture stamps not exposed), default odometry noise; lidar {'on' if config['lidar'] else 'off'}.",
+        "- Pose error: per frame, against the exact radar motion between the two captures, pooled over all "
+        "frames. sCD: the paper's symmetric Chamfer distance on static, non-ground lidar points of "
+        "consecutive frames (mean over frames).",
+        "- Accumulation error: per past-scan point (age >= 1), |corrected - exact target| with the measured point "
+        "moved by the exact ego and object motion; static and dynamic (object faster than 0.1 m/s) apart; "
+        "tail fraction = dynamic points outside their object's true box grown by 0.2 m. Pooled over all points.",
+        f"- Machine: {mach['nproc']} CPUs ({mach['cpu']}), Python {mach['python']}; 1-min load average at start "
+        f"{mach['load_1min_at_start']:.1f}.",
+        f"- Wall time {timing['total_s']:.0f} s: simulation {timing['sim_s']:.0f} s, Table 1 "
+        f"{timing['table1_s']:.0f} s, Table 2 {timing['table2_s']:.0f} s, Table 3 {timing['table3_s']:.0f} s.",
+        "",
+        "| sequence | scenario | seed | frames | radar points / scan | simulation (s) |",
+        "|---|---|---|---|---|---|",
+        seq_lines,
+        "",
+        f"## Table 1: ego-motion estimation ({config['scans']} scans, no dynamic correction)",
+        "",
+        "`no-correction` is the identity motion (the paper's \"No correction\"). "
+        f"`{EXPOSED}` is a diagnostic row, not a method of the paper: em-p given the radar's capture stamps. "
+        "`ego_ms_per_frame`: the estimator's cost.",
+        "",
+        fmt_table(t1, T1_COLUMNS),
+        "",
+        "## Table 2: accumulation horizon (em-p; em-p + dyn-gt; bound em-oracle + dyn-oracle)",
+        "",
+        "With 1 scan no point is moved, so there are no past-scan errors (`-`). `ms_per_frame`: accumulation "
+        "with correction, estimator excluded.",
+        "",
+        fmt_table(t2, ACC_COLUMNS),
+        "",
+        f"## Table 3: dynamic correctors ({config['scans']} scans)",
+        "",
+        "`dyn-vkf` is the Doppler-tracking corrector (full object velocity from the v_r of its points, "
+        "Kalman-tracked per track id); `dyn-oracle` rows are the bound.",
+        "",
+        fmt_table(t3, ACC_COLUMNS),
+        "",
+        "## What the tables show",
+        "",
+    ]
+    parts += [f"- {s}" for s in findings(t1, t2, t3, config)] or ["- (too few methods to compare)"]
+    return "\n".join(parts) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+def main(argv=None, config: dict | None = None, out: Path | str | None = None) -> dict:
+    """Run the benchmark; returns the tables (lists of row dicts) and the markdown."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, help=f"frames per sequence (default {CONFIG['frames']})")
+    ap.add_argument("--seeds", type=int, nargs="+", help=f"seeds (default {CONFIG['seeds']})")
+    ap.add_argument("--scenarios", nargs="+", help=f"scenarios (default {CONFIG['scenarios']})")
+    ap.add_argument("--out", type=Path, default=None, help=f"output directory (default {RESULTS})")
+    args = ap.parse_args([] if argv is None and config is not None else argv)
+    config = {**CONFIG, **(config or {})}
+    for key in ("frames", "seeds", "scenarios"):
+        if getattr(args, key) is not None:
+            config[key] = getattr(args, key)
+    out = Path(out or args.out or RESULTS)
+
+    mach = machine()
+    t0 = time.perf_counter()
+    seqs, info = simulate(config)
+    timing = {"sim_s": time.perf_counter() - t0}
+    tables = {}
+    for name, fn in (("table1", table1), ("table2", table2), ("table3", table3)):
+        t = time.perf_counter()
+        tables[name] = fn(seqs, config)
+        timing[f"{name}_s"] = time.perf_counter() - t
+        log(f"{name}: {timing[f'{name}_s']:.1f} s")
+    timing["total_s"] = time.perf_counter() - t0
+
+    md = render(config, info, mach, timing, tables["table1"], tables["table2"], tables["table3"])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "paper_tables.md").write_text(md)
+    write_csv(out / "paper_table1.csv", tables["table1"], T1_COLUMNS)
+    write_csv(out / "paper_table2.csv", tables["table2"], ACC_COLUMNS)
+    write_csv(out / "paper_table3.csv", tables["table3"], ACC_COLUMNS)
+    print(md)
+    return {**tables, "markdown": md, "timing": timing, "sequences": info}
+
+
+if __name__ == "__main__":
+    main()
