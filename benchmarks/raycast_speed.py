@@ -134,17 +134,17 @@ def time_backend(scene, poses, backend, frames, **options):
     caster = make_caster(scene, backend=backend, **options)
     build = time.perf_counter() - t0
     (lo, ld), (ro, rd) = lidar_rays(), radar_rays()
-    lidar, radar, pose, rolling = [], [], [], []
+    lidar, radar, pose, rolling, cpu_lidar, cpu_radar = [], [], [], [], [], []
     sweep = np.linspace(0.0, 1.0, len(ld), endpoint=False)[:, None] * [1.0, 0, 0]  # 1 m of travel per sweep
     for k in range(frames + 1):  # frame 0 warms up
         ego = ego_position(0.1 * k)
         t0 = time.perf_counter()
         caster.set_actor_poses(poses(0.1 * k))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         h = caster.cast(lo + ego, ld)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         caster.cast(ro + ego, rd)
-        t3 = time.perf_counter()
+        t3, c3 = time.perf_counter(), time.process_time()
         if backend == "embree":  # rolling sweep: one origin per ray
             caster.cast(lo + ego + sweep, ld)
         t4 = time.perf_counter()
@@ -153,10 +153,13 @@ def time_backend(scene, poses, backend, frames, **options):
             lidar.append(t2 - t1)
             radar.append(t3 - t2)
             rolling.append(t4 - t3)
+            cpu_lidar.append(c2 - c1)
+            cpu_radar.append(c3 - c2)
     caster.close()
     ms = lambda x: 1e3 * float(np.median(x))  # noqa: E731
     return {"build": 1e3 * build, "pose": ms(pose), "lidar": ms(lidar), "radar": ms(radar),
             "rolling": ms(rolling) if backend == "embree" else None,
+            "cpu_lidar": ms(cpu_lidar), "cpu_radar": ms(cpu_radar),
             "hit": float(h.hit.mean()), "actor_hit": float((h.actor >= 0).mean())}
 
 
@@ -191,7 +194,8 @@ def cross_check(scene, poses, t: float = 2.0) -> str:
         caster.close()
     a, b = hits
     same = a.object_index == b.object_index
-    dt = np.abs(a.distance - b.distance)[same & a.hit]
+    both = same & a.hit
+    dt = np.abs(a.distance[both] - b.distance[both])
     return (f"Embree vs pybullet on one lidar sweep of this scene: object ids agree on {100 * same.mean():.3f} % "
             f"of rays; |distance difference| median {np.median(dt):.1e} m, 99.9 % {np.quantile(dt, 0.999):.1e} m, "
             f"max {dt.max():.1e} m.")
@@ -235,14 +239,17 @@ def main(argv=None):
         f"Scene: {len(scene.static_faces)} static triangles ({len(np.unique(scene.static_face_object))} objects), "
         f"{scene.n_actors} moving actors with {n_actor_tris} triangles in all, moved every frame. "
         f"Lidar: 64 x 1029 = {64 * 1029} rays from one origin; radar: 121 x 61 = {121 * 61} rays. "
-        f"Medians over {args.frames} frames (pybullet {max(3, args.frames // 5)}), ms.", "",
-        "| backend | build | set poses | lidar cast | radar cast | lidar, one origin per ray | lidar hit % | on actors % |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Medians over {args.frames} frames (pybullet {max(3, args.frames // 5)}), ms of wall-clock time, and of "
+        "this process's CPU time for the two main casts (less sensitive to other jobs on the machine).", "",
+        "| backend | build | set poses | lidar cast | radar cast | lidar, one origin per ray "
+        "| lidar cast, CPU time | radar cast, CPU time | lidar hit % | on actors % |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows:
         rolling = "-" if r["rolling"] is None else f"{r['rolling']:.1f}"
         lines.append(f"| {name} | {r['build']:.1f} | {r['pose']:.3f} | {r['lidar']:.1f} | {r['radar']:.2f} "
-                     f"| {rolling} | {100 * r['hit']:.1f} | {100 * r['actor_hit']:.1f} |")
+                     f"| {rolling} | {r['cpu_lidar']:.1f} | {r['cpu_radar']:.2f} "
+                     f"| {100 * r['hit']:.1f} | {100 * r['actor_hit']:.1f} |")
     lines += ["", f"Bare embreex `run` on the static scene, same lidar rays, no wrapper: {bare:.1f} ms.", ""]
     if not args.no_pybullet:
         lines += [cross_check(scene, poses), ""]
