@@ -180,6 +180,7 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
         body_xyz=hits.body_point,
         cls=objects.cls[hits.object_index],
         micro_v_r=micro,
+        velocity=hits.velocity @ R,
         ray_az_step=np.deg2rad(rays.az_step_deg),
         ray_el_step=np.deg2rad(rays.el_step_deg),
     )

@@ -174,7 +174,8 @@ class Simulator:
         w_radar = R.T @ ego.angular_velocity[0]
         ret = radar_returns(self.sensor, t, T_world_radar, v_radar_world, self.radar_rays, self._radar_dirs)
         det = self.radar_model.detect(ret, sensor_rng(self.seed, self.sequence, RADAR_SENSOR_CODE, k),
-                                      self.scenario.planes, T_world_radar)
+                                      self.scenario.planes, T_world_radar, radar_velocity=v_radar,
+                                      point_velocity=ret.velocity)
         xyz = det.xyz
         rng_ = np.linalg.norm(xyz, axis=1)
         u = np.divide(xyz, rng_[:, None], out=np.zeros_like(xyz), where=rng_[:, None] > 0)

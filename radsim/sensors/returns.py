@@ -50,6 +50,7 @@ class RadarReturns:
     micro_v_r: np.ndarray  # (R,) m/s
     ray_az_step: float  # azimuth spacing of the ray grid (rad)
     ray_el_step: float  # elevation spacing of the ray grid (rad)
+    velocity: np.ndarray | None = None  # (R, 3) rigid-body velocity of each hit point over ground, radar frame
 
     def __len__(self) -> int:
         return len(self.v_r)
