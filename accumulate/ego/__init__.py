@@ -15,6 +15,7 @@ name           method
 em-p           odometry poses, VoD pose chain (:mod:`.pose`)
 em-g-lidar     GICP on consecutive lidar sweeps, mapped to the radar frame (:mod:`.gicp`)
 em-g-radar     GICP on consecutive radar scans (:mod:`.gicp`)
+em-dicp        Doppler-ICP on consecutive radar scans, em-vrr initialised (:mod:`.doppler_icp`)
 em-mg-lidar    6-frame moving average of em-g-lidar, Markley rotation mean (:mod:`.average`)
 em-vrr         Doppler: RANSAC + LSQ, full 3D velocity, lever-arm yaw (:mod:`.doppler`)
 em-vrr-angle   the paper's 1D observation-angle Doppler variant (:mod:`.doppler`)
@@ -30,6 +31,7 @@ from functools import partial
 from .average import MovingAverageEgo
 from .base import EgoEstimate, EgoEstimator
 from .doppler import DopplerEgo, fit_radar_velocity
+from .doppler_icp import DopplerIcpEgo
 from .gicp import GicpEgo
 from .kalman import KalmanEgo
 from .objects import StaticObjectEgo
@@ -40,6 +42,7 @@ ESTIMATORS = {
     "em-p": PoseEgo,
     "em-g-lidar": partial(GicpEgo, sensor="lidar"),
     "em-g-radar": partial(GicpEgo, sensor="radar"),
+    "em-dicp": DopplerIcpEgo,
     "em-mg-lidar": partial(MovingAverageEgo, base="em-g-lidar"),
     "em-vrr": partial(DopplerEgo, model="3d"),
     "em-vrr-angle": partial(DopplerEgo, model="angle"),
@@ -63,4 +66,4 @@ def make_estimator(name: str, **options) -> EgoEstimator:
 
 
 __all__ = ["ESTIMATORS", "EgoEstimate", "EgoEstimator", "make_estimator", "fit_radar_velocity",
-           "DopplerEgo", "GicpEgo", "KalmanEgo", "MovingAverageEgo", "OracleEgo", "PoseEgo", "StaticObjectEgo"]
+           "DopplerEgo", "DopplerIcpEgo", "GicpEgo", "KalmanEgo", "MovingAverageEgo", "OracleEgo", "PoseEgo", "StaticObjectEgo"]
