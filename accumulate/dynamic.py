@@ -147,8 +147,9 @@ class BoxCorrector(Corrector):
 
     def prepare(self, obs, T_cur_prev, dt):
         labels = obs.labels
-        return {"assign": assign_to_boxes(obs.radar[:, :3], labels, self.margin),
-                "B": box_poses(labels), "track": np.asarray(labels.track_id),
+        B = box_poses(labels)
+        return {"assign": assign_to_boxes(obs.radar[:, :3], labels, self.margin), "B": B,
+                "B_inv": inv_T(B) if len(B) else B, "track": np.asarray(labels.track_id),
                 "W": camera_pose_in_radar(obs) if self.use_poses else None}
 
     def motions(self, scan, ref) -> np.ndarray:
@@ -166,7 +167,7 @@ class BoxCorrector(Corrector):
             T_i_ref_tick = inv_T(s["W"]) @ r["W"]
         else:
             T_i_ref_tick = inv_T(scan.T_ref)
-        D[match] = r["B"][order[pos[match]]] @ inv_T(s["B"][match]) @ T_i_ref_tick
+        D[match] = r["B"][order[pos[match]]] @ s["B_inv"][match] @ T_i_ref_tick
         factor = self._retime_factor(scan.obs, ref.obs) if self.retime else None
         if factor is not None:
             D[match] = [scale_motion(d, factor) for d in D[match]]
@@ -180,6 +181,8 @@ class BoxCorrector(Corrector):
         return d_radar / d_tick if d_tick > 0 and d_radar > 0 else None
 
     def correct(self, xyz, scan, ref):
+        if not (scan.state["assign"] >= 0).any():
+            return xyz
         return apply_per_point(xyz, self.motions(scan, ref), scan.state["assign"])
 
 
@@ -239,17 +242,18 @@ class OracleCorrector(Corrector):
     def correct(self, xyz, scan, ref):
         ts, tr = scan.truth, ref.truth
         inst = ts.radar_instance
-        row_s = ts.objects.index_of(inst)
-        obj = inst >= 0
-        row_s = np.where(obj, row_s, -1)
-        if not (row_s >= 0).any():
+        hit, which = np.unique(np.where(inst >= 0, inst, -1), return_inverse=True)
+        if hit[-1] < 0:
             return xyz
-        row_r = tr.objects.index_of(ts.objects.track_id)
-        ok = row_r >= 0
-        D = np.tile(np.eye(4), (len(ts.objects), 1, 1))
+        if hit[0] < 0:  # the non-object points map to no transform
+            hit, which = hit[1:], which - 1
+        row_s, row_r = ts.objects.index_of(hit), tr.objects.index_of(hit)
+        ok = (row_s >= 0) & (row_r >= 0)
+        D = np.tile(np.eye(4), (len(hit), 1, 1))
         Twr = tr.T_world_radar
-        D[ok] = inv_T(Twr) @ tr.objects.T_world_object[row_r[ok]] @ inv_T(ts.objects.T_world_object[ok]) @ Twr
-        return apply_per_point(xyz, D, row_s)
+        D[ok] = (inv_T(Twr) @ tr.objects.T_world_object[row_r[ok]] @ inv_T(ts.objects.T_world_object[row_s[ok]])
+                 @ Twr)
+        return apply_per_point(xyz, D, which)
 
 
 class DopplerTrackCorrector(Corrector):
@@ -302,10 +306,10 @@ class DopplerTrackCorrector(Corrector):
 
     def _update(self, v, P, U, z, n_lat, s_lat):
         """Information-form update with the points' ``u_i . v = v_rc_i`` and the heading pseudo-row."""
-        info = np.linalg.inv(P)
+        info = _inv2(P)
         w = 1.0 / self.sigma_vr ** 2
-        P_new = np.linalg.inv(info + w * U.T @ U + np.outer(n_lat, n_lat) / s_lat ** 2)
-        return P_new @ (info @ v + w * U.T @ z), P_new
+        P_new = _inv2(info + w * (U.T @ U) + np.outer(n_lat, n_lat) / s_lat ** 2)
+        return P_new @ (info @ v + w * (U.T @ z)), P_new
 
     def prepare(self, obs, T_cur_prev, dt):
         if T_cur_prev is None:
@@ -361,6 +365,12 @@ class DopplerTrackCorrector(Corrector):
         out = xyz.copy()
         out[ok] += vel[pos[ok]] * (ref.time - scan.time)
         return out
+
+
+def _inv2(A: np.ndarray) -> np.ndarray:
+    """Inverse of a 2 x 2 matrix in closed form (np.linalg.inv's overhead dominates at this size)."""
+    a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
 
 
 CORRECTORS = {
