@@ -22,6 +22,7 @@ length of the sequence. One delivered frame (VoD timing):
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import asdict, is_dataclass
 
 import numpy as np
@@ -116,6 +117,8 @@ class Simulator:
         self.label_config = _as(LabelConfig, labels, "labels")
         self.label_config.validate()
         self.sensor = SceneSensor(self.scenario, backend=raycaster)
+        # one frame asks for the ego at its radar, lidar and pose times (often the same instant)
+        self._ego = lru_cache(maxsize=8)(self.scenario.ego.state)
         self.config = _config_dict({
             "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
             "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
@@ -146,7 +149,7 @@ class Simulator:
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         rig = self.rig
         t_pose = self.clock.pose_time(j)
-        poses = self.odometry.poses(j, self.scenario.ego.state(t_pose).T_world_body[0], rig.T_ego_camera)
+        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], rig.T_ego_camera)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
         labels = make_labels(objects_l, T_world_lidar, inv_T(rig.T_camera_lidar) @ rig.T_camera_radar,
@@ -164,7 +167,7 @@ class Simulator:
         rig = self.rig
         k = self.clock.radar_scan(j)
         t = self.clock.capture_time(k)
-        ego = self.scenario.ego.state(t)
+        ego = self._ego(t)
         T_world_ego = ego.T_world_body[0]
         T_world_radar = T_world_ego @ rig.T_ego_radar
         lever = T_world_radar[:3, 3] - T_world_ego[:3, 3]
@@ -190,7 +193,7 @@ class Simulator:
 
     def _lidar_pose(self, j: int):
         t = self.clock.lidar_time(j)
-        return t, self.scenario.ego.state(t).T_world_body[0] @ self.rig.T_ego_lidar
+        return t, self._ego(t).T_world_body[0] @ self.rig.T_ego_lidar
 
     def lidar_sweep(self, j: int):
         """Lidar columns (M, 4) of frame ``j`` and (time, T_world_lidar, instance, point times)."""

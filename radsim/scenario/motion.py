@@ -225,15 +225,21 @@ class Trajectory:
         back = np.full(len(t), self.direction < 0)
         if not (self.pitch_gain or self.roll_gain):
             return _kinematics(self.route, s, sdot, sddot, travelled, lat, back)
-        m = _kinematics(self.route, s, sdot, sddot, travelled, lat, back, with_accel=True)
         # pitch/roll response; their rates need third derivatives of the path, so take a
-        # fourth-order central difference of the analytic accelerations (error ~1e-12 rad/s)
-        pitch, roll = self._pitch_roll(t)
+        # fourth-order central difference of the analytic accelerations (error ~1e-12 rad/s),
+        # evaluating the five time offsets in one vectorised call
         h = 1e-4
-        p1, r1 = self._pitch_roll(t + h)
-        p_1, r_1 = self._pitch_roll(t - h)
-        p2, r2 = self._pitch_roll(t + 2 * h)
-        p_2, r_2 = self._pitch_roll(t - 2 * h)
+        n = len(t)
+        t5 = np.concatenate([t, t - 2 * h, t - h, t + h, t + 2 * h])
+        s5, sdot5, sddot5, trav5 = self._station(t5)
+        m5 = _kinematics(self.route, s5, sdot5, sddot5, trav5, self.lateral.evaluate(s5), np.tile(back, 5))
+        pitch5 = -self.pitch_gain * m5.accel
+        roll5 = self.roll_gain * m5.speed * m5.angular_velocity[:, 2]
+        m = MotionState(m5.T_world_body[:n], m5.velocity[:n], m5.angular_velocity[:n], m5.speed[:n],
+                        m5.accel[:n], m5.station[:n])
+        pitch, roll = pitch5[:n], roll5[:n]
+        p_2, p_1, p1, p2 = (pitch5[k * n:(k + 1) * n] for k in range(1, 5))
+        r_2, r_1, r1, r2 = (roll5[k * n:(k + 1) * n] for k in range(1, 5))
         k = 1.0 / (12.0 * h)
         pitch_rate, roll_rate = k * (p_2 - 8 * p_1 + 8 * p1 - p2), k * (r_2 - 8 * r_1 + 8 * r1 - r2)
         yaw = np.arctan2(m.T_world_body[:, 1, 0], m.T_world_body[:, 0, 0])
@@ -251,14 +257,8 @@ class Trajectory:
                                           yaw_rate - roll_rate * sp], -1)
         return m
 
-    def _pitch_roll(self, t):
-        s, sdot, sddot, travelled = self._station(t)
-        m = _kinematics(self.route, s, sdot, sddot, travelled, self.lateral.evaluate(s),
-                        np.full(len(t), self.direction < 0), with_accel=True)
-        return -self.pitch_gain * m.accel, self.roll_gain * m.speed * m.angular_velocity[:, 2]
 
-
-def _kinematics(route: Route, s, sdot, sddot, travelled, lateral, backwards, with_accel=True) -> MotionState:
+def _kinematics(route: Route, s, sdot, sddot, travelled, lateral, backwards) -> MotionState:
     """Planar pose and twist of movers at stations ``s`` on one route (vectorised over rows)."""
     d, dd, ddd = lateral
     p, psi, kap, dkap = route.evaluate(s)
