@@ -197,7 +197,8 @@ def cross_check(scene, poses, t: float = 2.0) -> str:
     both = same & a.hit
     dt = np.abs(a.distance[both] - b.distance[both])
     return (f"Embree vs pybullet on one lidar sweep of this scene: object ids agree on {100 * same.mean():.3f} % "
-            f"of rays; |distance difference| median {np.median(dt):.1e} m, 99.9 % {np.quantile(dt, 0.999):.1e} m, "
+            f"of rays, triangle indices on {100 * np.mean(a.face[both] == b.face[both]):.3f} % of the hits both "
+            f"put on the same object; |distance difference| median {np.median(dt):.1e} m, 99.9 % {np.quantile(dt, 0.999):.1e} m, "
             f"max {dt.max():.1e} m.")
 
 

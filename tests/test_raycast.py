@@ -347,3 +347,38 @@ def test_origin_inside_actor_bounding_sphere(backend):
     prims = [ground, Box(T[0, :3, 3], size, rotation=T[0, :3, :3])]
     check_against_analytic(hits, prims, [0, ACTOR_BASE], o, d, edge_slack=edge_slack(backend))
     assert (hits.actor == 0).mean() > 0.05
+
+
+@pytest.mark.parametrize("backend", backend_param())
+def test_face_index_is_the_hit_triangle(street, backend):
+    """``face`` names the triangle hit: the hit point lies on it (its plane, inside its edges up to
+    the backend's edge tolerance), and its face normal is the reported normal."""
+    prims, _ = street
+    actor_v, actor_f = Box((0, 0, 0), (4.5, 1.9, 1.6)).mesh()
+    scene = primitives_scene(prims, actors=[(actor_v, actor_f, ACTOR_BASE)])
+    caster = make_caster(scene, backend=backend)
+    T = actor_poses(np.random.default_rng(8), 1)
+    caster.set_actor_poses(T)
+    o, d = sensor_rays(np.random.default_rng(6), 8000)
+    aim_at(np.random.default_rng(6), o, d, T[0, :3, 3] + np.random.default_rng(6).normal(0, 1, (2000, 3)))
+    hits = caster.cast(o, d)
+    assert (hits.face[~hits.hit] == -1).all() and (hits.face[hits.hit] >= 0).all()
+    on_actor = hits.actor == 0
+    assert on_actor.sum() > 500
+    p = hits.point(o, d)
+    tri = np.where(on_actor[:, None, None],
+                   (actor_v[actor_f] @ T[0, :3, :3].T + T[0, :3, 3])[np.maximum(hits.face, 0) % len(actor_f)],
+                   scene.static_vertices[scene.static_faces][np.maximum(hits.face, 0)])[hits.hit]
+    p = p[hits.hit]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    assert np.abs(np.einsum("ij,ij->i", p - tri[:, 0], n)).max() <= 1e-6  # on the plane
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", n, hits.normal[hits.hit])), 1.0, atol=1e-9)
+    # inside: every edge's outward distance <= the edge slack (float32: DELTA32; Bullet: 1e-4 h)
+    size = np.linalg.norm(tri - tri.mean(axis=1, keepdims=True), axis=2).max(axis=1)
+    tol = delta32(hits.distance[hits.hit]) + edge_slack(backend) * 2 * size
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        edge = tri[:, j] - tri[:, i]
+        outward = np.cross(edge, n)
+        outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+        assert (np.einsum("ij,ij->i", p - tri[:, i], outward) <= tol).all()

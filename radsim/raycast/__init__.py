@@ -26,7 +26,7 @@ __all__ = ["Actor", "BACKENDS", "RayCaster", "RayHits", "TriangleScene", "make_c
 
 def make_caster(scene: TriangleScene, backend: str = "embree", **options) -> RayCaster:
     """A ray caster for ``scene``. ``backend``: one of :data:`BACKENDS`; ``options`` go to the
-    backend's constructor (``EmbreeCaster(actor_mode=, robust=)``, ``PybulletCaster(static_chunk=)``)."""
+    backend's constructor (``EmbreeCaster(actor_mode=, robust=)``, ``PybulletCaster(body_faces=)``)."""
     if backend == "embree":
         from .embree import EmbreeCaster
 

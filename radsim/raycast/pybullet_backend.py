@@ -2,16 +2,18 @@
 
 A second, independent implementation to cross-check Embree against (pybullet is a test extra,
 imported only when this backend is asked for). Each caster owns its own ``p.DIRECT`` client.
-Static triangles become one mesh body per object index (split into bodies of at most
-``static_chunk`` triangles, since Bullet refuses very large meshes), each actor one mesh body moved
-with ``resetBasePositionAndOrientation``. Rays go in batches of at most 16383: Bullet's limit is
+Static triangles become mesh bodies of one object index each, objects of more than
+``body_faces`` triangles split into spatially coherent bodies (faces sorted along the object's
+longest axis); each actor is one mesh body moved with ``resetBasePositionAndOrientation``. Rays go in batches of at most 16383: Bullet's limit is
 16384, and a batch of exactly 16384 silently returns one result fewer.
 
 Precision and limits: Bullet is float32 throughout (coordinates are shifted by the static scene
 centre as for Embree); the distance is the projection of Bullet's hit position on the ray and the
 normal Bullet's world normal, renormalised and oriented against the ray. Bullet reports no
-triangle index, so ``hits.face`` is -1 for every hit of this backend. It is slow (~1 M rays/s at
-best): for tests, not for simulation.
+triangle index: ``hits.face`` is recovered as the triangle of the hit body whose plane holds the
+hit point (within 1e-6 m) and which contains it best (largest smallest barycentric coordinate;
+Bullet accepts points slightly outside a triangle). That search is why bodies are kept small.
+It is slow (~1 M rays/s at best): for tests, not for simulation.
 """
 from __future__ import annotations
 
@@ -20,6 +22,39 @@ import numpy as np
 from .base import RayCaster, RayHits, TriangleScene
 
 BATCH = 16383  # rays per rayTestBatch call (see the module docstring)
+_PLANE_TOL = 1e-6  # m: a hit point is on its triangle's plane to double round-off; far less than this
+
+
+def _face_locator(tris: np.ndarray):
+    """Precompute ``(G (3F, 3), c (3F,), degenerate (F,))`` so that for a point p,
+    ``p @ G.T - c`` gives, per face, the barycentric coordinates b1, b2 (of vertices 1 and 2) and
+    the signed distance to the face's plane."""
+    v0, e0, e1 = tris[:, 0], tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
+    n = np.cross(e0, e1)
+    n2 = np.einsum("ij,ij->i", n, n)
+    degenerate = n2 <= 0
+    n2 = np.where(degenerate, 1.0, n2)
+    g1 = np.cross(e1, n) / n2[:, None]  # q = b1 e0 + b2 e1  =>  b1 = q . g1, b2 = q . g2
+    g2 = np.cross(n, e0) / n2[:, None]
+    unit = n / np.sqrt(n2)[:, None]
+    G = np.vstack([g1, g2, unit])
+    return G, np.einsum("ij,ij->i", G, np.vstack([v0, v0, v0])), degenerate
+
+
+def _locate(locator, points: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Index of the face holding each point (see :func:`_face_locator`); -1 where none does."""
+    G, c, degenerate = locator
+    F = len(degenerate)
+    out = np.empty(len(points), dtype=np.int64)
+    for start in range(0, len(points), chunk):
+        X = points[start:start + chunk] @ G.T - c
+        b1, b2, h = X[:, :F], X[:, F:2 * F], X[:, 2 * F:]
+        score = np.minimum(np.minimum(b1, b2), 1.0 - b1 - b2)
+        score[(np.abs(h) > _PLANE_TOL) | degenerate] = -np.inf
+        best = score.argmax(axis=1)
+        ok = np.isfinite(score[np.arange(len(best)), best])
+        out[start:start + chunk] = np.where(ok, best, -1)
+    return out
 
 
 def _import_pybullet():
@@ -34,11 +69,11 @@ def _import_pybullet():
 
 
 class PybulletCaster(RayCaster):
-    """Bullet ray caster; see the module docstring. ``static_chunk``: most triangles per body."""
+    """Bullet ray caster; see the module docstring. ``body_faces``: most static triangles per body."""
 
     backend = "pybullet"
 
-    def __init__(self, scene: TriangleScene, static_chunk: int = 65536):
+    def __init__(self, scene: TriangleScene, body_faces: int = 256):
         super().__init__(scene)
         self._p = p = _import_pybullet()
         self._client = p.connect(p.DIRECT)
@@ -46,17 +81,25 @@ class PybulletCaster(RayCaster):
         self._shift = 0.5 * (lo + hi)
         self._static_radius = 0.5 * float(np.linalg.norm(hi - lo))
         body_object = {}  # Bullet body id -> object index
+        self._body_faces = {}  # Bullet body id -> (face indices in its mesh, face locator)
+        static_tris = scene.static_vertices[scene.static_faces] - self._shift
         for obj in np.unique(scene.static_face_object):
             faces = np.flatnonzero(scene.static_face_object == obj)
-            for start in range(0, len(faces), static_chunk):
-                f = scene.static_faces[faces[start:start + static_chunk]]
-                used, local = np.unique(f, return_inverse=True)
+            if len(faces) > body_faces:  # spatially coherent pieces: sort along the longest axis
+                centroid = static_tris[faces].mean(axis=1)
+                axis = np.ptp(centroid, axis=0).argmax()
+                faces = faces[np.argsort(centroid[:, axis], kind="stable")]
+            for start in range(0, len(faces), body_faces):
+                piece = faces[start:start + body_faces]
+                used, local = np.unique(scene.static_faces[piece], return_inverse=True)
                 body = self._mesh_body(scene.static_vertices[used] - self._shift, local.reshape(-1, 3))
                 body_object[body] = int(obj)
+                self._body_faces[body] = (piece, _face_locator(static_tris[piece]))
         self._actor_bodies = []
         for k, actor in enumerate(scene.actors):
             body = self._mesh_body(actor.vertices, actor.faces)
             body_object[body] = actor.object_index
+            self._body_faces[body] = (np.arange(len(actor.faces)), _face_locator(actor.vertices[actor.faces]))
             self._actor_bodies.append(body)
         self._actor_of_body = {b: k for k, b in enumerate(self._actor_bodies)}
         n_ids = max(body_object, default=-1) + 2  # lookup tables indexed by body id + 1 (miss -> 0)
@@ -122,7 +165,24 @@ class PybulletCaster(RayCaster):
         hits.object_index[idx] = self._object_lut[body[idx] + 1]
         hits.actor[idx] = self._actor_lut[body[idx] + 1]
         hits.normal[idx] = n
+        hits.face[idx] = self._faces_of(body[idx], pos[idx])
         return hits
+
+    def _faces_of(self, body: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Triangle index (within its mesh) of each hit, from its body and Bullet-frame position."""
+        face = np.full(len(body), -1, dtype=np.int64)
+        order = np.argsort(body, kind="stable")
+        bodies, starts = np.unique(body[order], return_index=True)
+        for b, rows in zip(bodies, np.split(order, starts[1:])):
+            faces, locator = self._body_faces[int(b)]
+            p = pos[rows]
+            k = self._actor_lut[b + 1]
+            if k >= 0:  # actor: into its body frame
+                T = self.actor_poses[k]
+                p = (p + self._shift - T[:3, 3]) @ T[:3, :3]
+            local = _locate(locator, p)
+            face[rows] = np.where(local >= 0, faces[np.maximum(local, 0)], -1)
+        return face
 
     def close(self) -> None:
         """Disconnect this caster's Bullet client (also done when the caster is collected)."""
