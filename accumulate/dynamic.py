@@ -40,7 +40,6 @@ import numpy as np
 from radsim.frame import Labels
 from radsim.geometry import inv_T
 
-from .ego.base import scale_motion
 
 DEFAULT_MARGIN = 0.2  #: m per side: the paper's box extension
 
@@ -89,6 +88,47 @@ def apply_per_point(xyz: np.ndarray, transforms: np.ndarray, which: np.ndarray) 
     if sel.any() and len(transforms):
         T = transforms[which[sel]]
         out[sel] = np.einsum("nij,nj->ni", T[:, :3, :3], out[sel]) + T[:, :3, 3]
+    return out
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    W = np.zeros(w.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return W
+
+
+def _V(w: np.ndarray) -> np.ndarray:
+    """SE(3) left Jacobian ``V(w) = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`` (series near 0)."""
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = _skew(w)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 0.5 - t ** 2 / 24, (1 - np.cos(ts)) / ts ** 2)
+    b = np.where(small, 1 / 6 - t ** 2 / 120, (ts - np.sin(ts)) / ts ** 3)
+    return np.eye(3) + a * W + b * (W @ W)
+
+
+def scale_motions(T: np.ndarray, factor: float) -> np.ndarray:
+    """``exp(factor * log(T))`` for a stack (K, 4, 4) of rigid motions with rotations below pi:
+    the same constant twist applied for ``factor`` times as long (vectorised Rodrigues)."""
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    ang = np.arccos(cos)
+    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    sin = np.sin(ang)
+    scale = np.where(ang < 1e-6, 0.5 + ang ** 2 / 12, ang / (2 * np.where(ang < 1e-6, 1.0, sin)))
+    w = vee * scale[:, None]  # rotation vectors
+    rho = np.linalg.solve(_V(w), t[..., None])[..., 0]
+    w2, rho2 = w * factor, rho * factor
+    a2 = np.linalg.norm(w2, axis=1)[:, None, None]
+    W2 = _skew(w2)
+    small = a2 < 1e-8
+    a2s = np.where(small, 1.0, a2)
+    out = np.tile(np.eye(4), (len(T), 1, 1))
+    out[:, :3, :3] = (np.eye(3) + np.where(small, 1.0, np.sin(a2s) / a2s) * W2
+                      + np.where(small, 0.5, (1 - np.cos(a2s)) / a2s ** 2) * (W2 @ W2))
+    out[:, :3, 3] = (_V(w2) @ rho2[..., None])[..., 0]
     return out
 
 
@@ -169,8 +209,8 @@ class BoxCorrector(Corrector):
             T_i_ref_tick = inv_T(scan.T_ref)
         D[match] = r["B"][order[pos[match]]] @ s["B_inv"][match] @ T_i_ref_tick
         factor = self._retime_factor(scan.obs, ref.obs) if self.retime else None
-        if factor is not None:
-            D[match] = [scale_motion(d, factor) for d in D[match]]
+        if factor is not None:  # the same constant twist for the capture interval, all boxes at once
+            D[match] = scale_motions(D[match], factor)
         return D
 
     @staticmethod

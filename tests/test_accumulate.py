@@ -231,3 +231,16 @@ def test_oracle_corrector_needs_truth(urban):
         make_corrector("dyn-magic")
     with pytest.raises(ValueError):
         Accumulator(0)
+
+
+def test_scale_motions_matches_scipy():
+    from scipy.spatial.transform import RigidTransform
+
+    from accumulate.dynamic import scale_motions
+
+    rng = np.random.default_rng(0)
+    xi = np.vstack([rng.normal(size=(5, 6)) * [0.3, 0.3, 0.3, 3, 3, 3], np.zeros(6), [0, 0, 1e-9, 1, 2, 3]])
+    T = RigidTransform.from_exp_coords(xi).as_matrix()
+    for f in (0.77, 1.54):
+        ref = RigidTransform.from_exp_coords(xi * f).as_matrix()
+        np.testing.assert_allclose(scale_motions(T, f), ref, atol=1e-12)
