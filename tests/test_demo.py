@@ -1,0 +1,20 @@
+"""The main job (`radsim demo`) end to end on a tiny drive."""
+import csv
+
+from radsim.cli import main
+
+
+def test_demo_writes_a_report_with_every_method(tmp_path):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--frames", "8", "--scans", "3", "--no-progress"]) == 0
+    report = (out / "report.md").read_text()
+    assert "## Ego-motion" in report and "accumulation" in report
+    for name in ("translation.png", "bev_5scans.png", "ego_results.csv", "accumulation_results.csv"):
+        assert (out / name).stat().st_size > 0
+    ego = {r["method"]: r for r in csv.DictReader(open(out / "ego_results.csv"))}
+    assert {"em-p", "em-g-lidar", "em-vrr", "em-so", "em-oracle", "no-correction"} <= set(ego)
+    assert float(ego["em-oracle"]["rpe_trans_median_m"]) < 1e-9  # the upper bound is exact
+    acc = list(csv.DictReader(open(out / "accumulation_results.csv")))
+    oracle = next(r for r in acc if r["ego"] == "em-oracle" and r["dyn"] == "dyn-oracle")
+    assert float(oracle["static_err_median_m"]) < 1e-6 and float(oracle["dynamic_err_median_m"]) < 1e-6
+    assert {r["dyn"] for r in acc} >= {"none", "dyn-gt", "dyn-vrr", "dyn-oracle"}
