@@ -113,8 +113,10 @@ def test_missing_files_are_named(vod_copy):
         VodDataset(vod_copy, lidar=False)
     with pytest.raises(VodFormatError, match="no NNNNN.bin radar files"):
         VodDataset(vod_copy / "lidar", lidar=False)
-    with pytest.raises(ValueError, match="radar must be one of"):
-        VodDataset(vod_copy, radar="radar_2frames")
+    with pytest.raises(ValueError, match="radar must be 'radar' or 'radar_<N>frames'"):
+        VodDataset(vod_copy, radar="radar_five")
+    with pytest.raises(VodFormatError, match="radar_8frames"):  # a well-formed name whose folder is absent
+        VodDataset(vod_copy, radar="radar_8frames", lidar=False)
 
 
 def test_malformed_file_surfaces_with_its_name(vod_copy):

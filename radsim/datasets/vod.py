@@ -45,7 +45,8 @@ from . import vod_files as vf
 from .truth_io import load_truth
 from .vod_files import VodFormatError
 
-RADAR_FOLDERS = ("radar", "radar_3frames", "radar_5frames")
+RADAR_FOLDERS = ("radar", "radar_3frames", "radar_5frames")  # VoD's; any radar_<N>frames is read too
+_RADAR_FOLDER = re.compile(r"^radar(_[1-9]\d*frames)?$")
 SPLITS = ("train", "val", "test")
 FRAME_PERIOD = 0.1  # s, VoD's 10 Hz frame rate (the lidar)
 _ID = re.compile(r"^\d{5,}$")
@@ -89,8 +90,9 @@ class VodDataset:
     def __init__(self, root, radar: str = "radar", lidar: bool = True, split: str | None = None,
                  pose_jump: float = 5.0):
         self.root = Path(root)
-        if radar not in RADAR_FOLDERS:
-            raise ValueError(f"radar must be one of {RADAR_FOLDERS}, got {radar!r}")
+        if not _RADAR_FOLDER.match(str(radar)):
+            raise ValueError(f"radar must be 'radar' or 'radar_<N>frames' (VoD has {RADAR_FOLDERS}; "
+                             f"`radsim accumulate` writes any N), got {radar!r}")
         if split is not None and split not in SPLITS:
             raise ValueError(f"split must be None or one of {SPLITS}, got {split!r}")
         self.radar, self.lidar, self.split, self.pose_jump = radar, lidar, split, pose_jump
