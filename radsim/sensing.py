@@ -50,8 +50,6 @@ class SceneSensor:
         self._material = np.concatenate([sc.static_face_material] + [a.mesh.material for a in sc.actors])
         self._part = np.concatenate([np.zeros(len(sc.static_faces), np.int64)] + [a.mesh.part for a in sc.actors])
         self._wheel = np.concatenate([np.full(len(sc.static_faces), -1, np.int64)] + [a.mesh.wheel for a in sc.actors])
-        self._wheel_radius = np.array([a.mesh.wheel_radius for a in sc.actors] + [1.0])
-        self._stride = np.array([a.stride for a in sc.actors] + [0.0])
         self._hip = np.array([_hip_height(a.mesh) for a in sc.actors] + [0.0])
         W = max([len(a.mesh.wheel_centers) for a in sc.actors] + [1])
         self._wheel_centers = np.zeros((len(sc.actors) + 1, W, 3))
@@ -106,29 +104,26 @@ class SceneSensor:
             rel = point[on_actor] - Ta[:, :3, 3]
             vel[on_actor] = v_act[a] + np.cross(w_act[a], rel)
             body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
-            micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], speed[a], station[a])
+            spin, phase, rate = self.scenario.micro_motion(speed, station)
+            micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], spin[a], phase[a], rate[a])
         return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
 
-    def _micro(self, a, Ta, body, gface, speed, station):
-        """World-frame extra velocity of wheel and leg hits, from the actor's own motion."""
+    def _micro(self, a, Ta, body, gface, spin, phase, phase_rate):
+        """World-frame extra velocity of wheel and leg hits (per hit: actor ``a``, its pose, the
+        hit in its frame, the face, and the actor's wheel spin, gait phase and gait rate)."""
         part = self._part[gface]
         out_body = np.zeros_like(body)
         wheel = part == PART_WHEEL
         if wheel.any():
-            # rolling without slip: spin (speed / r) about the body y axis; contact point at rest
-            wi = self._wheel[gface[wheel]]
-            c = self._wheel_centers[a[wheel], wi]
-            spin = speed[wheel] / self._wheel_radius[a[wheel]]
-            rel = body[wheel] - c
-            out_body[wheel] = np.cross(np.column_stack([np.zeros_like(spin), spin, np.zeros_like(spin)]), rel)
-        leg = (part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)
+            # rolling without slip: spin about the body y axis; contact point at rest, top at 2v
+            c = self._wheel_centers[a[wheel], self._wheel[gface[wheel]]]
+            w = spin[wheel]
+            out_body[wheel] = np.cross(np.column_stack([np.zeros_like(w), w, np.zeros_like(w)]), body[wheel] - c)
+        leg = ((part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)) & np.isfinite(phase)
         if leg.any():
-            stride = self._stride[a[leg]]
-            ok = stride > 0
-            phase_rate = np.where(ok, 2 * np.pi * speed[leg] / np.where(ok, stride, 1.0), 0.0)
-            phase = np.where(ok, 2 * np.pi * station[leg] / np.where(ok, stride, 1.0), 0.0)
-            phase = phase + np.where(part[leg] == PART_LEG_RIGHT, np.pi, 0.0)
-            swing_rate = LEG_SWING_RAD * np.cos(phase) * phase_rate  # d/dt of the leg angle
+            # each leg a pendulum about the hip, the right one half a cycle behind the left
+            ph = phase[leg] + np.where(part[leg] == PART_LEG_RIGHT, np.pi, 0.0)
+            swing_rate = LEG_SWING_RAD * np.cos(ph) * phase_rate[leg]  # d/dt of the leg angle
             below_hip = np.clip(self._hip[a[leg]] - body[leg, 2], 0.0, None)
             out_body[leg, 0] = swing_rate * below_hip
         return np.einsum("nij,nj->ni", Ta[:, :3, :3], out_body)

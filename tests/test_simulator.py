@@ -245,3 +245,29 @@ def test_rolling_lidar_sweep_is_skewed_by_the_ego_motion():
     visible = np.abs(hits.distance - dist) < 0.3
     assert visible.mean() > 0.6
     assert np.median(np.abs(hits.distance - dist)[visible]) < 1e-4
+
+
+def test_wheel_points_roll_without_slip():
+    """A hit on a car's wheel below the axle moves at v (1 - d / r) over ground, d its depth below
+    the axle: the contact point (d = r) is at rest, the top of the wheel would move at 2v."""
+    sim = Simulator("urban", seed=3, frames=5, lidar=False, **EXACT)
+    sc = sim.scenario
+    t = 0.3
+    T, v, w, speed, station = sc.actor_states(t)
+    k = next(i for i, a in enumerate(sc.actors) if a.cls == "Car" and speed[i] > 3)
+    mesh = sc.actors[k].mesh
+    r = mesh.wheel_radius
+    c = mesh.wheel_centers[0]  # body frame
+    height = 0.1  # below the car body (which starts at 0.2 m), so only the wheel is in the way
+    side = np.sign(c[1])
+    origin_body = np.array([c[0], side * 5.0, height])
+    o = T[k, :3, :3] @ origin_body + T[k, :3, 3]
+    d = T[k, :3, :3] @ np.array([0.0, -side, 0.0])
+    hits = sim.sensor.cast(t, o, d[None, :])
+    assert len(hits.ray) == 1 and hits.actor[0] == k
+    forward = T[k, :3, 0]
+    v_total = (hits.velocity[0] + hits.micro_velocity[0]) @ forward
+    depth = c[2] - height
+    assert v_total == pytest.approx(speed[k] * (1.0 - depth / r), rel=1e-9)
+    spin, phase, rate = sc.micro_motion(speed, station)
+    assert spin[k] == pytest.approx(speed[k] / r)

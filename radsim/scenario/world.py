@@ -67,6 +67,19 @@ class Scenario:
         m = states_at([a.trajectory for a in self.actors], t)
         return m.T_world_body, m.velocity, m.angular_velocity, m.speed, m.station
 
+    def micro_motion(self, speed: np.ndarray, station: np.ndarray):
+        """What micro-Doppler needs, per actor, from its speed and distance travelled:
+        wheel spin rate (rad/s; rolling without slip, 0 for walkers), gait phase (rad) and gait
+        rate (rad/s) of walkers and pedalling riders (NaN / 0 where there is no gait)."""
+        radius = np.array([a.mesh.wheel_radius for a in self.actors], dtype=np.float64)
+        stride = np.array([a.stride for a in self.actors], dtype=np.float64)
+        spin = np.divide(speed, radius, out=np.zeros_like(speed), where=radius > 0)
+        has_gait = stride > 0
+        safe = np.where(has_gait, stride, 1.0)
+        phase = np.where(has_gait, 2 * np.pi * station / safe, np.nan)
+        rate = np.where(has_gait, 2 * np.pi * speed / safe, 0.0)
+        return spin, phase, rate
+
     @property
     def labelled(self) -> np.ndarray:
         """Object indices of labelled objects (track id >= 0)."""
