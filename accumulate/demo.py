@@ -187,7 +187,7 @@ def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed) -> str:
             "",
         ]
     lines += [
-        f"![bev](bev_5scans.png)",
+        "![bev](bev_5scans.png)",
         "",
         f"Bird's-eye view of frame {ref} ({args.scans} scans, radar frame, x up): points coloured by `v_r` "
         "(blue approaching), label boxes, the ego footprint.",

@@ -28,7 +28,7 @@ from dataclasses import asdict, is_dataclass
 import numpy as np
 
 from .frame import Frame, Observation, Truth
-from .geometry import apply_T, inv_T
+from .geometry import inv_T
 from .scenario import Scenario, make_scenario
 from .sensing import RadarRays, SceneSensor, radar_returns
 from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
@@ -265,4 +265,4 @@ def _radar_model(radar):
     raise ValueError(f"radar must be a preset name, a RadarConfig or a RadarModel, got {type(radar).__name__}")
 
 
-__all__ = ["Simulator", "sensor_rng", "apply_T"]
+__all__ = ["Simulator", "sensor_rng"]

@@ -15,7 +15,7 @@ from accumulate.ego.average import MovingAverageEgo
 from accumulate.ego.base import motion_from_twist
 from accumulate.ego.doppler import yaw_rate_from_lever_arm
 from accumulate.ego.objects import kabsch
-from radsim.frame import Calibration, Frame, Labels, Observation, ObjectStates, Poses, Truth
+from radsim.frame import Frame, Labels, Observation, ObjectStates, Poses, Truth
 from radsim.geometry import apply_T, inv_T, make_T, relative_pose_error, unit
 from radsim.sensors.rig import SensorRig
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..frame import Poses
-from ..geometry import T_from_vec6, make_T, T_from_xyz_rpy
+from ..geometry import T_from_vec6, T_from_xyz_rpy
 
 ODOMETRY_SENSOR_CODE = 3
 
@@ -82,5 +82,3 @@ class Odometry:
         self._check(j)
         return np.asarray(v_true, dtype=np.float64) + self._vel[j]
 
-
-__all__ = ["Odometry", "OdometryConfig", "make_T"]
