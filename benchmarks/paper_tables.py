@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
+from accumulate.accumulation_metrics import point_errors
+from accumulate.accumulator import accumulate_sequence, ego_motions
 from accumulate.ego import NEEDS_LIDAR
 from accumulate.ego.score import BASELINE, markdown_table, score_methods, write_csv
 from accumulate.scoring import score_accumulation
@@ -65,7 +67,8 @@ T1_COLUMNS = ("method", "estimated", "frames", "scd_mean_m", "rpe_trans_median_m
               "rpe_rot_median_deg", "rpe_rot_mean_deg", "static_err_median_m", "dynamic_err_median_m",
               "tail_fraction", "ego_ms_per_frame")
 ACC_COLUMNS = ("ego", "dyn", "scans", "static_err_median_m", "static_err_p90_m", "dynamic_err_median_m",
-               "dynamic_err_p90_m", "tail_fraction", "dynamic_points", "ms_per_frame")
+               "dynamic_err_p90_m", "tail_fraction", "dynamic_points", "labelled_share", "tail_labelled",
+               "tail_unlabelled", "ms_per_frame")
 
 
 def log(msg: str) -> None:
@@ -137,9 +140,46 @@ def nanstat(x, fn) -> float:
     return float(fn(x)) if len(x) and np.isfinite(x).any() else float("nan")
 
 
-def accumulation(seqs, egos, dyns, scans) -> list[dict]:
+def accumulation(seqs, egos, dyns, scans, label_split: bool = False) -> list[dict]:
+    """score_accumulation's rows (pooled over sequences), optionally with the tails split by labels."""
     rows = score_accumulation(seqs, egos=egos, dyns=dyns, scans=scans)
-    return [{k: r[k] for k in ACC_COLUMNS} for r in rows]
+    rows = [{k: r.get(k, float("nan")) for k in ACC_COLUMNS} for r in rows]
+    if label_split:
+        for r in rows:
+            r.update(tails_by_labels(seqs, r["ego"], r["dyn"], r["scans"]))
+    return rows
+
+
+def labelled_in_both(cloud, frames) -> np.ndarray:
+    """Per point: its object is labelled (track id) both in its own scan and in the reference scan."""
+    ref_ids = frames[cloud.frames[0]].observation.labels.track_id
+    out = np.zeros(len(cloud), bool)
+    for k in np.unique(cloud.frame):
+        sel = cloud.frame == k
+        f = frames[k]
+        inst = f.truth.radar_instance[cloud.point[sel]]
+        out[sel] = (inst >= 0) & np.isin(inst, f.observation.labels.track_id) & np.isin(inst, ref_ids)
+    return out
+
+
+def tails_by_labels(seqs, ego, dyn, scans) -> dict:
+    """Tail fraction of past-scan dynamic points whose object is labelled in both frames, and of the rest.
+
+    Labels cover the camera's +-32 deg within 50 m, the radar sees +-60 deg: label-based correctors
+    (dyn-gt, dyn-vkf) cannot know the objects outside. Re-runs the accumulation with the library's
+    accumulator and point errors (score_accumulation reports pooled numbers only).
+    """
+    lab, out = [], []
+    for frames in seqs:
+        motions = ego_motions(frames, ego) if ego != BASELINE else [np.eye(4)] * len(frames)
+        for cloud in accumulate_sequence(frames, dyn=dyn, scans=scans, motions=motions):
+            e = point_errors(cloud, frames)
+            m = (e.age >= 1) & e.dynamic
+            lab.append(labelled_in_both(cloud, frames)[m])
+            out.append(e.outside[m])
+    lab, out = (np.concatenate(x) if x else np.zeros(0, bool) for x in (lab, out))
+    frac = lambda x: float(x.mean()) if len(x) else float("nan")  # noqa: E731
+    return {"labelled_share": frac(lab), "tail_labelled": frac(out[lab]), "tail_unlabelled": frac(out[~lab])}
 
 
 def pick(rows, ego, dyn, scans) -> dict:
@@ -172,13 +212,13 @@ def table1(seqs, config) -> list[dict]:
 
 
 def table2(seqs, config) -> list[dict]:
-    rows = accumulation(seqs, ["em-p"], config["table2_dyn"], config["horizons"])
-    rows += accumulation(seqs, [ORACLE[0]], [ORACLE[1]], config["horizons"])
+    rows = accumulation(seqs, ["em-p"], config["table2_dyn"], config["horizons"], label_split=True)
+    rows += accumulation(seqs, [ORACLE[0]], [ORACLE[1]], config["horizons"], label_split=True)
     return rows
 
 
 def table3(seqs, config) -> list[dict]:
-    rows = accumulation(seqs, config["table3_ego"], config["table3_dyn"], config["scans"])
+    rows = accumulation(seqs, config["table3_ego"], config["table3_dyn"], config["scans"], label_split=True)
     key = {(e, d): i for i, (e, d) in enumerate((e, d) for e in config["table3_ego"] for d in config["table3_dyn"])}
     return sorted(rows, key=lambda r: key[(r["ego"], r["dyn"])])
 
@@ -200,63 +240,131 @@ def machine() -> dict:
 def findings(t1, t2, t3, config) -> list[str]:
     """Sentences read off the numbers (so that a rerun keeps text and tables consistent)."""
     out = []
+    for fn in (_scd_finding, _timing_finding, _horizon_finding, _corrector_finding):
+        try:
+            text = fn(t1, t2, t3, config)
+        except (StopIteration, KeyError, ValueError, ZeroDivisionError):
+            text = None
+        if text:
+            out.append(text)
+    return out
+
+
+def _scd_finding(t1, t2, t3, config):
     by = {r["method"]: r for r in t1}
     real = [r for r in t1 if r["method"] not in (BASELINE, EXPOSED, "em-oracle")
-            and np.isfinite(r["scd_mean_m"]) and np.isfinite(r["rpe_trans_median_m"])]
-    if len(real) >= 3:
-        rho = spearmanr([r["scd_mean_m"] for r in real], [r["rpe_trans_median_m"] for r in real])[0]
-        rho_s = spearmanr([r["scd_mean_m"] for r in real], [r["static_err_median_m"] for r in real])[0]
-        best_scd = min(real, key=lambda r: r["scd_mean_m"])["method"]
-        best_rpe = min(real, key=lambda r: r["rpe_trans_median_m"])["method"]
-        o = by.get("em-oracle", {})
-        out.append(
-            f"**sCD vs exact error.** Over the {len(real)} estimated methods the rank correlation of sCD with "
-            f"the exact translation error is {rho:+.2f} (with the 5-scan static error {rho_s:+.2f}); the lowest "
-            f"sCD is {best_scd}'s, the lowest exact error {best_rpe}'s. The exact motion itself (em-oracle) has "
-            f"sCD {o.get('scd_mean_m', float('nan')):.3f} m against {min(r['scd_mean_m'] for r in real):.3f} m "
-            f"for the best estimate: sCD compares lidar sweeps taken at the 10 Hz ticks, so it rewards the "
-            f"motion between ticks, not the motion between the radar captures that accumulation needs.")
-    if "em-p" in by and EXPOSED in by:
-        p, e = by["em-p"], by[EXPOSED]
-        share = 1 - e["rpe_trans_median_m"] / p["rpe_trans_median_m"]
-        out.append(
-            f"**em-p and the 13/10 Hz timing.** em-p's median translation error is {p['rpe_trans_median_m']:.3f} m "
-            f"per frame with VoD's timing and {e['rpe_trans_median_m']:.3f} m when the radar's capture stamps are "
-            f"exposed and the pose motion is rescaled to the capture interval: {100 * share:.0f} % of the error "
-            f"is the timing mismatch, the rest odometry noise. Static points of 5 accumulated scans: "
+            and isinstance(r["estimated"], int) and np.isfinite(r["scd_mean_m"])]
+    if len(real) < 3:
+        return None
+    scd = [r["scd_mean_m"] for r in real]
+    rho = spearmanr(scd, [r["rpe_trans_median_m"] for r in real])[0]
+    rho_s = spearmanr(scd, [r["static_err_median_m"] for r in real])[0]
+    verdict = "Hardly" if abs(rho) < 0.5 and abs(rho_s) < 0.5 else "Partly" if max(rho, rho_s) < 0.8 else "Yes"
+    text = (f"**Does sCD rank the methods as the exact error does?** {verdict}: over the {len(real)} estimators the "
+            f"rank correlation of sCD with the exact translation error is {rho:+.2f}, with the 5-scan static "
+            f"point error {rho_s:+.2f}.")
+    p = by["em-p"]
+    tick = [r for r in real if abs(r["rpe_trans_median_m"] / p["rpe_trans_median_m"] - 1) < 0.05]
+    if len(tick) >= 2:
+        span = lambda key: f"{min(r[key] for r in tick):.3f}-{max(r[key] for r in tick):.3f} m"  # noqa: E731
+        text += (f" {len(tick)} of them ({', '.join(r['method'] for r in tick)}) estimate the motion between "
+                 f"the 10 Hz delivery ticks and share one exact error ({span('rpe_trans_median_m')} median "
+                 f"translation): the timing mismatch. sCD spreads them over {span('scd_mean_m')} by how well they "
+                 f"fit the tick motion, a difference the accumulation does not see (static error "
+                 f"{span('static_err_median_m')}).")
+    g = by.get("em-g-radar")
+    if g is not None and np.isfinite(g["scd_mean_m"]):
+        nc = by[BASELINE]
+        text += (f" em-g-radar aligns the radar scans themselves: the lowest translation error of the estimators "
+                 f"({g['rpe_trans_median_m']:.3f} m) " if g is min(real, key=lambda r: r["rpe_trans_median_m"])
+                 else f" em-g-radar aligns the radar scans themselves: translation error {g['rpe_trans_median_m']:.3f} m, ")
+        above = g["scd_mean_m"] > nc["scd_mean_m"]
+        text += (f"yet sCD {g['scd_mean_m']:.3f} m ({'above' if above else 'below'} no correction's "
+                 f"{nc['scd_mean_m']:.3f} m{'; above it in the paper too' if above else ''}), and its "
+                 f"rotation error ({g['rpe_rot_median_deg']:.2f} deg median) gives a static error of "
+                 f"{g['static_err_median_m']:.3f} m.")
+    o = by.get("em-oracle")
+    if o is not None and np.isfinite(o["scd_mean_m"]):
+        text += (f" The exact motion scores sCD {o['scd_mean_m']:.3f} m, worse than {sum(r['scd_mean_m'] < o['scd_mean_m'] for r in real)} "
+                 f"of the estimators: the lidar sweeps are taken at the ticks, so sCD rewards the tick-to-tick "
+                 f"motion, not the capture-to-capture motion accumulation needs.")
+    so = by.get("em-so")
+    if so is not None and isinstance(so["estimated"], int) and so["estimated"] < 0.9 * p["estimated"]:
+        text += (f" (em-so estimates {so['estimated']} of {so['frames']} frames; its sCD and errors are over "
+                 f"those frames only.)")
+    return text
+
+
+def _timing_finding(t1, t2, t3, config):
+    by = {r["method"]: r for r in t1}
+    p, e = by["em-p"], by[EXPOSED]
+    share = 1 - e["rpe_trans_median_m"] / p["rpe_trans_median_m"]
+    text = (f"**Is em-p's error the 13/10 Hz timing?** {'Mostly' if share > 0.5 else 'Not mainly'}: its median translation error is "
+            f"{p['rpe_trans_median_m']:.3f} m per frame with VoD's timing and {e['rpe_trans_median_m']:.3f} m when "
+            f"the radar's capture stamps are exposed and the pose motion is rescaled to the capture interval "
+            f"({100 * share:.0f} % of it is timing, the rest odometry noise); 5-scan static error "
             f"{p['static_err_median_m']:.3f} m vs {e['static_err_median_m']:.3f} m.")
-    try:
-        n5 = pick(t2, "em-p", "none", config["scans"])
-        g5 = pick(t2, "em-p", "dyn-gt", config["scans"])
-        nmax = pick(t2, "em-p", "none", max(config["horizons"]))
-        gmax = pick(t2, "em-p", "dyn-gt", max(config["horizons"]))
-        o5 = pick(t2, *ORACLE, config["scans"])
-        out.append(
-            f"**Horizon and dyn-gt.** Without dynamic correction the tail fraction grows with the horizon "
-            f"({n5['tail_fraction']:.2f} at {config['scans']} scans, {nmax['tail_fraction']:.2f} at "
-            f"{max(config['horizons'])}) and so does the dynamic error ({n5['dynamic_err_median_m']:.2f} m, "
-            f"{nmax['dynamic_err_median_m']:.2f} m median). dyn-gt cuts the tails to {g5['tail_fraction']:.2f} "
-            f"and {gmax['tail_fraction']:.2f} (dynamic error {g5['dynamic_err_median_m']:.2f} m, "
-            f"{gmax['dynamic_err_median_m']:.2f} m) but does not remove them: labels are boxed at the lidar tick "
-            f"while the radar captures up to ~38 ms off it, and points just outside a box are not moved. "
-            f"The bound (em-oracle + dyn-oracle) has zero motion error "
-            f"({o5['static_err_median_m']:.1e} m / {o5['dynamic_err_median_m']:.1e} m) and a tail fraction of "
-            f"{o5['tail_fraction']:.3f}: radar noise alone puts that share of points outside the 0.2 m box margin.")
-    except StopIteration:
-        pass
-    try:
-        ego3 = config["table3_ego"][0]
-        rows = [r for r in t3 if r["ego"] == ego3 and r["dyn"] not in ("dyn-oracle",)]
-        best = min(rows, key=lambda r: r["tail_fraction"])
-        vrr = pick(t3, ego3, "dyn-vrr", config["scans"])
-        out.append(
-            f"**Correctors (Table 3, {ego3}).** Fewest tails: {best['dyn']} ({best['tail_fraction']:.2f}). "
-            f"dyn-vrr, which moves points along the line of sight only, leaves a dynamic error of "
-            f"{vrr['dynamic_err_median_m']:.2f} m and a tail fraction of {vrr['tail_fraction']:.2f}: most motion in "
-            f"these scenes is crossing or oblique, and the tangential part is invisible to v_r.")
-    except (StopIteration, ValueError):
-        pass
-    return out
+    st = [(r["scans"], r["static_err_median_m"]) for r in t2 if (r["ego"], r["dyn"]) == ("em-p", "none") and r["scans"] > 1]
+    if len(st) >= 2:
+        text += (f" The static error does not grow with the horizon ({', '.join(f'{v:.2f}' for _, v in st)} m at "
+                 f"{'/'.join(str(n) for n, _ in st)} scans): composed tick motions telescope, so a past scan is off "
+                 f"by the ego motion over the difference of two capture offsets (<= ~38 ms each), whatever its age.")
+    return text
+
+
+def _horizon_finding(t1, t2, t3, config):
+    n_max = max(config["horizons"])
+    n5, g5 = pick(t2, "em-p", "none", config["scans"]), pick(t2, "em-p", "dyn-gt", config["scans"])
+    nmax, gmax = pick(t2, "em-p", "none", n_max), pick(t2, "em-p", "dyn-gt", n_max)
+    o5 = pick(t2, *ORACLE, config["scans"])
+    verdict = "On labelled objects, nearly" if g5["tail_labelled"] < 0.1 else "No"
+    return (f"**Does dyn-gt remove the tails?** {verdict}: without dynamic correction the tail "
+            f"fraction grows with the horizon ({n5['tail_fraction']:.2f} at {config['scans']} scans, "
+            f"{nmax['tail_fraction']:.2f} at {n_max}; dynamic error {n5['dynamic_err_median_m']:.2f} and "
+            f"{nmax['dynamic_err_median_m']:.2f} m median); dyn-gt brings it to {g5['tail_fraction']:.2f} and "
+            f"{gmax['tail_fraction']:.2f}, and to {g5['tail_labelled']:.2f} and {gmax['tail_labelled']:.2f} for "
+            f"points of objects labelled in both their scan and the reference scan. The rest "
+            f"({100 * (1 - g5['labelled_share']):.0f} % of the dynamic points at {config['scans']} scans, "
+            f"{100 * (1 - gmax['labelled_share']):.0f} % at {n_max}) belong to objects without a label in one of "
+            f"the two frames (labels cover the camera's +-32 deg within 50 m, the radar +-60 deg), and dyn-gt "
+            f"leaves them as they are (tails {g5['tail_unlabelled']:.2f}). The bound (em-oracle + dyn-oracle) "
+            f"has zero motion error ({max(o5['static_err_p90_m'], o5['dynamic_err_p90_m']):.0e} m at the 90th "
+            f"percentile) and a tail fraction of {o5['tail_fraction']:.3f}: radar noise alone puts that share "
+            f"of points outside the 0.2 m box margin.")
+
+
+def _corrector_finding(t1, t2, t3, config):
+    ego = config["table3_ego"][0]
+    rows = {r["dyn"]: r for r in t3 if r["ego"] == ego}
+    real = [r for d, r in rows.items() if d not in ("none", "dyn-oracle")]
+    best = min(real, key=lambda r: r["tail_fraction"])
+    text = (f"**Correctors ({ego}, {config['scans']} scans).** Fewest tails and lowest dynamic error of the "
+            f"estimated correctors: {best['dyn']} (tails {best['tail_fraction']:.2f}, "
+            f"{best['dynamic_err_median_m']:.2f} m median; none: {rows['none']['tail_fraction']:.2f}, "
+            f"{rows['none']['dynamic_err_median_m']:.2f} m)." if best is min(real, key=lambda r: r["dynamic_err_median_m"])
+            else f"**Correctors ({ego}, {config['scans']} scans).** Fewest tails: {best['dyn']} "
+                 f"({best['tail_fraction']:.2f}; none: {rows['none']['tail_fraction']:.2f}).")
+    if best["dyn"] == "dyn-vkf" and "dyn-gt" in rows:
+        text += (f" It keeps a track's velocity when its object leaves the labelled view (tails on such points "
+                 f"{best['tail_unlabelled']:.2f}, dyn-gt {rows['dyn-gt']['tail_unlabelled']:.2f}).")
+    if "dyn-vrr" in rows:
+        v, n = rows["dyn-vrr"], rows["none"]
+        rises = v["tail_fraction"] > n["tail_fraction"]
+        text += (f" dyn-vrr moves points along the line of sight only: the dynamic error goes "
+                 f"{n['dynamic_err_median_m']:.2f} -> {v['dynamic_err_median_m']:.2f} m (median) and the tail "
+                 f"fraction {n['tail_fraction']:.2f} -> {v['tail_fraction']:.2f}; what is left is the tangential "
+                 f"part of the motion, perpendicular to the line of sight, which v_r does not see.")
+        if rises and v["dynamic_err_median_m"] < n["dynamic_err_median_m"]:
+            text += (" Smaller errors yet more tails: for an obliquely seen car the residual points partly across "
+                     "its narrow box instead of along it (a geometric reading, not measured).")
+        g = rows.get("dyn-gt")
+        if g is not None and g["tail_fraction"] < v["tail_fraction"] and g["dynamic_err_median_m"] < v["dynamic_err_median_m"]:
+            text += (" The paper ranks dyn-vrr above dyn-gt by mAP on VoD, whose labels are imperfect; with exact "
+                     "labels dyn-gt has both the lower error and fewer tails here.")
+    if "dyn-oracle" in rows:
+        text += (f" Even the exact object motion leaves {rows['dyn-oracle']['dynamic_err_median_m']:.2f} m on "
+                 f"dynamic points with {ego}: its ego error.")
+    return text
 
 
 def fmt_table(rows, columns) -> str:
@@ -305,8 +413,10 @@ def render(config, info, mach, timing, t1, t2, t3) -> str:
         "",
         "## Table 2: accumulation horizon (em-p; em-p + dyn-gt; bound em-oracle + dyn-oracle)",
         "",
-        "With 1 scan no point is moved, so there are no past-scan errors (`-`). `ms_per_frame`: accumulation "
-        "with correction, estimator excluded.",
+        "With 1 scan no point is moved, so there are no past-scan errors (`-`). `labelled_share`: share of the "
+        "dynamic past-scan points whose object is labelled in both its scan and the reference scan; "
+        "`tail_labelled` / `tail_unlabelled`: the tail fraction of those points and of the rest. `ms_per_frame`: "
+        "accumulation with correction, estimator excluded.",
         "",
         fmt_table(t2, ACC_COLUMNS),
         "",
