@@ -81,6 +81,26 @@ def detection_covariance(xyz: np.ndarray, sigma_range: float, sigma_az: float, s
     return C + sigma_floor ** 2 * np.eye(3)
 
 
+def neighbourhood_covariance(xyz: np.ndarray, tree: cKDTree, k: int, radius: float) -> np.ndarray:
+    """(N, 3, 3) covariance of each point's ``k`` nearest neighbours within ``radius`` (itself included).
+
+    Spread along a surface, thin across it: added to the target covariance it lets a detection
+    slide along the surface it samples, so detections tied to the sensor's resolution cells on
+    walls and ground do not pull the fit towards no motion.
+    """
+    k = min(k, len(xyz))
+    dist, idx = tree.query(xyz, k=k, distance_upper_bound=radius)
+    ok = np.isfinite(dist)
+    nb = xyz[np.where(ok, idx, 0)]
+    w = ok.astype(float)
+    cnt = w.sum(axis=1)
+    mean = np.einsum("nk,nki->ni", w, nb) / cnt[:, None]
+    d = (nb - mean[:, None, :]) * w[..., None]
+    C = np.einsum("nki,nkj->nij", d, d) / np.maximum(cnt - 1, 1)[:, None, None]
+    C[cnt < 3] = 0.0
+    return C
+
+
 class _Scan:
     """One scan's usable detections, preprocessed once and reused for the next pair."""
 
@@ -109,10 +129,11 @@ class DopplerIcpEgo(EgoEstimator):
     def __init__(self, lam: float = 0.5, kernel: str = "tukey", geometry_threshold: float = 3.0,
                  doppler_threshold: float = 0.3, sigma_v: float = 0.05, sigma_range: float = 0.15,
                  sigma_az_deg: float = 1.0, sigma_el_deg: float = 2.0, sigma_floor: float = 0.1,
-                 max_correspondence: float = 1.0, max_iterations: int = 20, tolerance: float = 1e-7,
-                 interval: str = "auto", dt_bounds: tuple[float, float] = (0.3, 3.0),
+                 max_correspondence: float = 1.0, max_iterations: int = 50, tolerance: float = 1e-6,
+                 interval: str = "estimate", dt_bounds: tuple[float, float] = (0.3, 3.0),
                  nominal_interval: float = NOMINAL_INTERVAL, min_range: float = 0.5, min_points: int = 10,
                  min_inliers: int = 10, min_inlier_fraction: float = 0.1, doppler_gates_geometry: bool = True,
+                 surface_neighbors: int = 8, surface_radius: float = 2.0, surface_weight: float = 10.0,
                  T_ego_radar: np.ndarray | None = None, seed: int = 0, vrr_options: dict | None = None) -> None:
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
@@ -130,6 +151,8 @@ class DopplerIcpEgo(EgoEstimator):
         self.min_range, self.min_points = float(min_range), int(min_points)
         self.min_inliers, self.min_inlier_fraction = int(min_inliers), float(min_inlier_fraction)
         self.doppler_gates_geometry = bool(doppler_gates_geometry)
+        self.surface_neighbors, self.surface_radius = int(surface_neighbors), float(surface_radius)
+        self.surface_weight = float(surface_weight)
         self.vrr = DopplerEgo(model="3d", T_ego_radar=T_ego_radar, nominal_interval=nominal_interval, seed=seed,
                               **(vrr_options or {}))
         super().__init__()
@@ -200,6 +223,9 @@ class DopplerIcpEgo(EgoEstimator):
             return {"reason": f"too few static points in the previous scan ({int(static_prev.sum())})", "info": {}}
         q_all, Cq_all = prev.xyz[static_prev], prev.cov[static_prev]
         tree = cKDTree(q_all)
+        if self.surface_neighbors > 1:
+            Cq_all = Cq_all + self.surface_weight * neighbourhood_covariance(q_all, tree, self.surface_neighbors,
+                                                                              self.surface_radius)
         p, Cp, u, vr = cur.xyz, cur.cov, cur.u, cur.v_r
         n = len(p)
         n_par = 7 if fit_dt else 6
