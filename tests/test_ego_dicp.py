@@ -1,0 +1,116 @@
+"""em-dicp (Doppler-ICP on consecutive radar scans) on the simulator.
+
+Ideal radar, exact odometry, exposed capture stamps: the Doppler term of the exact scans fixes the
+velocity (em-vrr recovers it to 1e-9 m), and the known interval turns it into the translation, so
+what remains is the geometric term's rotation bias: the ideal radar casts the same ray pattern
+in the sensor frame every scan, so its detections are not the same surface points from scan to
+scan. Measured on ``straight`` seed 0 (5 pairs): translation <= 1.4 mm, rotation <= 0.24 deg;
+the bounds below are about twice that.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from accumulate.ego import make_estimator
+from accumulate.ego.oracle import exact_motion
+from radsim.geometry import relative_pose_error
+
+Simulator = pytest.importorskip("radsim.simulator").Simulator
+
+
+def frames_of(scenario, n, **kw):
+    sim = Simulator(scenario, seed=0, frames=n, lidar=False, **kw)
+    return [sim.frame(i) for i in range(len(sim))]
+
+
+def errors(name, frames, **options):
+    est = make_estimator(name, **options).estimate_sequence([f.observation for f in frames])
+    assert est[0].reason == "first frame"
+    out = []
+    for a, b, e in zip(frames, frames[1:], est[1:]):
+        assert e.ok, (name, e.reason)
+        t, r = relative_pose_error(e.T_cur_prev, exact_motion(a.truth, b.truth))
+        out.append((t, np.rad2deg(r)))
+    return np.array(out), est
+
+
+def test_ideal_radar_with_stamps_recovers_the_motion():
+    frames = frames_of("straight", 6, radar="ideal", odometry="none", timing={"expose_radar_timestamp": True})
+    err, est = errors("em-dicp", frames)
+    assert all(e.info["dt_source"] == "radar capture" for e in est[1:])
+    assert err[:, 0].max() < 3e-3 and err[:, 1].max() < 0.5, err
+
+
+def test_default_radar_beats_gicp_on_radar():
+    """urban seed 0, 16 frames: measured em-dicp 2.2 cm vs em-g-radar 10.4 cm median (40 frames:
+    3.1 vs 14.4 cm); asserted with a factor 2 of margin."""
+    frames = frames_of("urban", 16)
+    dicp, _ = errors("em-dicp", frames)
+    gicp, _ = errors("em-g-radar", frames)
+    assert 2.0 * np.median(dicp[:, 0]) < np.median(gicp[:, 0]), (np.median(dicp[:, 0]), np.median(gicp[:, 0]))
+
+
+@pytest.fixture(scope="module")
+def two_scans():
+    return [f.observation for f in frames_of("straight", 2)]
+
+
+def run_pair(obs, **options):
+    out = make_estimator("em-dicp", **options).estimate_sequence(obs)
+    assert out[0].reason == "first frame"
+    return out[1]
+
+
+def with_radar(o, radar):
+    o = copy.copy(o)
+    o.radar = radar
+    return o
+
+
+def test_empty_scan_gives_none_with_reason(two_scans):
+    a, b = two_scans
+    e = run_pair([a, with_radar(b, b.radar[:0])])
+    assert e.T_cur_prev is None and "too few points" in e.reason
+
+
+def test_few_points_give_none(two_scans):
+    a, b = two_scans
+    e = run_pair([with_radar(a, a.radar[:5]), b])
+    assert e.T_cur_prev is None and "previous scan" in e.reason
+
+
+def test_no_static_points_gives_none(two_scans):
+    """Every detection moving with random radial velocities: no Doppler initialisation."""
+    a, b = two_scans
+    rng = np.random.default_rng(0)
+    moving = []
+    for o in (a, b):
+        r = o.radar.copy()
+        r[:, 4] = rng.uniform(-20, 20, len(r)).astype(r.dtype)
+        moving.append(with_radar(o, r))
+    e = run_pair(moving)
+    assert e.T_cur_prev is None and "no initial velocity" in e.reason, e.reason
+
+
+def test_degenerate_geometry_gives_none(two_scans):
+    """All detections on one line of sight: no velocity, no rotation."""
+    a, b = two_scans
+    scans = []
+    for o in (a, b):
+        r = o.radar[:50].copy()
+        r[:, :3] = np.linspace(5, 30, 50)[:, None] * np.array([1.0, 0.0, 0.0], dtype=r.dtype)
+        scans.append(with_radar(o, r))
+    e = run_pair(scans)
+    assert e.T_cur_prev is None and "no initial velocity" in e.reason, e.reason
+
+
+def test_bad_options_raise():
+    with pytest.raises(ValueError):
+        make_estimator("em-dicp", kernel="cauchy")
+    with pytest.raises(ValueError):
+        make_estimator("em-dicp", lam=1.5)
+    with pytest.raises(ValueError):
+        make_estimator("em-dicp", interval="guess")
