@@ -15,7 +15,7 @@ name           method
 em-p           odometry poses, VoD pose chain (:mod:`.pose`)
 em-g-lidar     GICP on consecutive lidar sweeps, mapped to the radar frame (:mod:`.gicp`)
 em-g-radar     GICP on consecutive radar scans (:mod:`.gicp`)
-em-dicp        Doppler-ICP on consecutive radar scans, em-vrr initialised (:mod:`.doppler_icp`)
+em-dicp        Doppler-ICP on consecutive radar scans, em-vrr init, interval fitted (:mod:`.doppler_icp`)
 em-mg-lidar    6-frame moving average of em-g-lidar, Markley rotation mean (:mod:`.average`)
 em-vrr         Doppler: RANSAC + LSQ, full 3D velocity, lever-arm yaw (:mod:`.doppler`)
 em-vrr-angle   the paper's 1D observation-angle Doppler variant (:mod:`.doppler`)

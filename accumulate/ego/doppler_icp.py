@@ -7,36 +7,44 @@ the radar velocity ``v_s = rho / dt`` (constant in the body frame for a constant
 current detection ``i`` (unit line of sight ``u_i``, radial velocity ``v_r_i``) gives the Doppler
 residual ``e_i = v_r_i + u_i . rho / dt`` (zero for a static target, VoD sign).
 
-Cost, minimised over ``xi`` (and ``dt`` with ``interval="estimate"``)::
+Cost, minimised over ``xi`` (and ``dt`` when it is fitted, below)::
 
     E = (1 - lam) sum_i rho_g(m_i^2) + lam sum_i rho_d((e_i / sigma_v)^2)
-    m_i^2 = r_i^T (R C_i R^T + C_j)^-1 r_i,   r_i = exp(xi) p_i - q_j
+    m_i^2 = r_i^T (R C_i R^T + C_j + s N_j)^-1 r_i,   r_i = exp(xi) p_i - q_j
 
 ``q_j`` is the previous scan's nearest detection to the moved current one (``scipy.spatial.cKDTree``,
-up to ``max_correspondence`` m); ``C`` is each detection's covariance from the sensor noise model
+up to ``max_correspondence`` m). ``C`` is each detection's covariance from the sensor noise model
 (range ``sigma_range``, azimuth ``sigma_az_deg``, elevation ``sigma_el_deg``, plus an isotropic
-floor ``sigma_floor`` for the scan-to-scan resampling of surfaces), i.e. a point-to-point
-Mahalanobis (GICP-like with sensor covariances instead of neighbourhood ones, which a sparse
-radar scan cannot support). Both terms are whitened, so ``lam = 0.5`` weighs a geometric and a
-Doppler residual alike. ``rho_g``, ``rho_d``: Tukey (default) or Huber kernels on the whitened
-residual with thresholds ``geometry_threshold`` (Mahalanobis units) and ``doppler_threshold``
-(m/s); they reject moving objects, ghosts and false alarms. A current detection the Doppler
-kernel rejects (moving) carries no geometric weight either (``doppler_gates_geometry``), and
-previous detections inconsistent with the initial velocity are no targets.
+floor ``sigma_floor``); ``N_j`` is the covariance of ``q_j``'s ``surface_neighbors`` nearest
+previous detections within ``surface_radius``, weighted by ``s = surface_weight``: spread along
+the surface the detections sample, thin across it, so the term is point-to-point near isolated
+targets and point-to-plane/line on walls and ground (GICP-like). Without ``N`` the fit sticks to
+the sensor: a distributed surface is detected at the sensor's fixed range/azimuth cells, which
+move with the radar, and the converged motion came out 8-14 % short on the simulated drives.
+Both terms are whitened, so ``lam = 0.5`` weighs a geometric and a Doppler residual alike.
+``rho_g``, ``rho_d``: Tukey (default) or Huber kernels on the whitened residual with thresholds
+``geometry_threshold`` (Mahalanobis units) and ``doppler_threshold`` (m/s); they reject moving
+objects, ghosts and false alarms. A current detection the Doppler kernel rejects (moving) carries
+no geometric weight either (``doppler_gates_geometry``), and previous detections inconsistent
+with the initial velocity are no targets.
 
 Solver: iteratively reweighted Gauss-Newton with Levenberg-Marquardt damping on the twist
-(vectorised numpy; Jacobian of ``exp(xi) p`` by central differences of the 4x4 exponential, six
-evaluations per iteration, exact to ~1e-10), correspondences and weights recomputed every iteration.
+(vectorised numpy; Jacobian of ``exp(xi) p`` by central differences of the 4x4 exponential, twelve
+exponentials per iteration, exact to ~1e-10), correspondences and weights recomputed every iteration.
 Initial twist: ``em-vrr``'s (Doppler velocity, lever-arm yaw rate), so the solve starts near the
 answer and geometry refines the rotation and, with ``interval="estimate"``, the interval.
 
-Interval ``dt``: the radar capture interval when the observations expose capture stamps, else the
-nominal 0.1 s (:func:`accumulate.ego.base.radar_interval`, as ``em-vrr``). With
-``interval="estimate"`` and no stamps, ``1/dt`` becomes a seventh unknown, initialised at the
-nominal interval and bounded to ``dt_bounds`` x nominal: the Doppler term then fixes the velocity,
-geometry the distance travelled. Rejected (None with a reason): fewer than ``min_points`` usable
-detections in either scan, no initial velocity, fewer than ``max(min_inliers, min_inlier_fraction
-* n)`` weighted correspondences, a singular normal matrix or an interval at its bound.
+Interval ``dt``: the radar capture interval when the observations expose capture stamps
+(:func:`accumulate.ego.base.radar_interval`, as ``em-vrr``). Without stamps, ``interval="auto"``
+takes the nominal 0.1 s (then the Doppler term fixes the translation to ``v dt_nominal`` and
+em-dicp inherits em-vrr's timing error: 12-13 cm median on the simulated drives), while
+``interval="estimate"`` (default) makes ``1/dt`` a seventh unknown, initialised at the nominal
+interval and bounded to ``dt_bounds`` x nominal: the Doppler term fixes the velocity, geometry the
+distance travelled (2-3 cm median, against 11-14 cm for em-g-radar; ``docs/ego_motion.md``).
+Rejected (None with a reason): fewer than ``min_points`` usable detections in either scan, no
+initial velocity (em-vrr failed and no previous estimate), too few static previous detections,
+fewer than ``max(min_inliers, min_inlier_fraction * n)`` weighted correspondences, a singular
+normal matrix or a fitted interval at its bounds.
 """
 from __future__ import annotations
 
@@ -120,7 +128,8 @@ class DopplerIcpEgo(EgoEstimator):
     ``max_correspondence`` (m), ``max_iterations``, ``tolerance`` (step norm), ``interval``
     ("auto": capture stamps or nominal; "estimate": fit the interval when there are no stamps),
     ``dt_bounds``, ``nominal_interval`` (s), ``min_range`` (m), ``min_points``, ``min_inliers``,
-    ``min_inlier_fraction``, ``doppler_gates_geometry``, ``T_ego_radar``, ``seed`` and
+    ``min_inlier_fraction``, ``doppler_gates_geometry``, ``surface_neighbors`` (0: off),
+    ``surface_radius`` (m), ``surface_weight``, ``T_ego_radar``, ``seed`` and
     ``vrr_options`` (passed to the em-vrr initialiser).
     """
 
