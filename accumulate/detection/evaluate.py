@@ -27,9 +27,13 @@ outside ones are ignored, as the devkit does for the corridor.
 Protocols: ``vod`` (IoU Car 0.5, Pedestrian 0.25, Cyclist 0.25, BEV and 3D, the devkit's numbers)
 and ``paper`` (0.5 for every class in BEV and 3D, the seed paper's reading).
 
-Differences from the devkit are listed in docs/detection.md: float64 instead of float32 IoU, a
-class without any valid GT reports AP 0 as the devkit does but its ``num_gt`` is shown, no
-``DontCare`` handling (VoD has none and it only affects 2D image-box AP, which is not computed).
+As the devkit, every detection's ``rotation_y`` is increased by 0.01 rad before the IoU
+(``DT_HEADING_OFFSET``). Checked against the devkit on the same files
+(benchmarks/devkit_agreement.py): equal to 1e-13 but for matches whose IoU lies within the
+devkit's float32 error (~1e-4) of a threshold. Differences from the devkit are listed in
+docs/detection.md: float64 instead of float32 IoU, a class without any valid GT reports AP 0 as
+the devkit does but its ``num_gt`` is shown, no ``DontCare`` handling (VoD has none and it only
+affects 2D image-box AP, which is not computed).
 """
 from __future__ import annotations
 
@@ -56,6 +60,9 @@ METRICS = ("3d", "bev")
 MIN_HEIGHT_PX = 40.0
 MAX_OCCLUSION = 4
 N_SAMPLE_PTS = 41
+# The devkit turns every detection by 0.01 rad before its BEV / 3D IoU (see `evaluate`); kept so
+# that our numbers equal the devkit's (without it, matches with IoU within ~1e-2 of a threshold flip).
+DT_HEADING_OFFSET = 0.01
 _FRAMES_PER_CHUNK = 64
 
 
@@ -242,8 +249,12 @@ def average_precision(frames: list[tuple], num_valid_gt: int, min_overlap: float
 
 def evaluate(gt: list[EvalBoxes], dt: list[EvalBoxes], protocol: str = "vod",
              areas: tuple[str, ...] = tuple(AREAS), metrics: tuple[str, ...] = METRICS,
-             classes: tuple[str, ...] = CLASSES) -> dict:
+             classes: tuple[str, ...] = CLASSES, dt_heading_offset: float = DT_HEADING_OFFSET) -> dict:
     """3D / BEV AP for matched lists of per-frame GT and detections (same frame order).
+
+    ``dt_heading_offset`` (rad) is added to every detection's ``rotation_y`` before the IoU, as
+    the devkit does (``calculate_iou_partly`` adds 0.01 to the ``rotation_y`` of its first
+    argument, which ``eval_class`` passes the detections); 0 gives the plain geometric IoU.
 
     Returns ``{"protocol", "iou_thresholds", "num_frames", "areas": {area: {metric: {class:
     {"ap11", "ap40", "num_gt", ...}, "mean": {"ap11", "ap40"}}}}}``.
@@ -251,7 +262,7 @@ def evaluate(gt: list[EvalBoxes], dt: list[EvalBoxes], protocol: str = "vod",
     if len(gt) != len(dt):
         raise ValueError(f"{len(gt)} GT frames but {len(dt)} prediction frames")
     thresholds = PROTOCOLS[protocol]
-    overlaps = {m: [camera_iou(d.location, d.dims, d.rotation_y, g.location, g.dims, g.rotation_y, m)
+    overlaps = {m: [camera_iou(d.location, d.dims, d.rotation_y + dt_heading_offset, g.location, g.dims, g.rotation_y, m)
                     for g, d in zip(gt, dt)] for m in metrics}  # each (D, G)
     out = {"protocol": protocol, "iou_thresholds": {c: thresholds[c] for c in classes},
            "num_frames": len(gt), "areas": {}}

@@ -51,8 +51,9 @@ class Detector:
         """Boxes ``(K, 7)`` (radar frame), scores and class indices for each sample."""
         self.model.eval()
         batch = collate(samples, self.cfg, train=False)
-        cls, box, dir_ = self.model(batch["features"], batch["mask"], batch["coords"], batch["batch_size"])
-        return postprocess(self.cfg, self.anchors, cls, box, dir_)
+        with torch.no_grad():
+            cls, box, dir_ = self.model(batch["features"], batch["mask"], batch["coords"], batch["batch_size"])
+            return postprocess(self.cfg, self.anchors, cls, box, dir_)
 
     @classmethod
     def load(cls, path) -> "Detector":
