@@ -45,7 +45,7 @@ def test_ideal_radar_with_stamps_recovers_the_motion():
 
 
 def test_default_radar_beats_gicp_on_radar():
-    """urban seed 0, 16 frames: measured em-dicp 2.2 cm vs em-g-radar 10.4 cm median (40 frames:
+    """urban seed 0, 16 frames: measured em-dicp 3.0 cm vs em-g-radar 10.4 cm median (40 frames:
     3.1 vs 14.4 cm); asserted with a factor 2 of margin."""
     frames = frames_of("urban", 16)
     dicp, _ = errors("em-dicp", frames)

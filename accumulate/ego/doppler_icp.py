@@ -138,7 +138,7 @@ class DopplerIcpEgo(EgoEstimator):
     def __init__(self, lam: float = 0.5, kernel: str = "tukey", geometry_threshold: float = 3.0,
                  doppler_threshold: float = 0.3, sigma_v: float = 0.05, sigma_range: float = 0.15,
                  sigma_az_deg: float = 1.0, sigma_el_deg: float = 2.0, sigma_floor: float = 0.1,
-                 max_correspondence: float = 1.0, max_iterations: int = 50, tolerance: float = 1e-6,
+                 max_correspondence: float = 1.0, max_iterations: int = 100, tolerance: float = 1e-6,
                  interval: str = "estimate", dt_bounds: tuple[float, float] = (0.3, 3.0),
                  nominal_interval: float = NOMINAL_INTERVAL, min_range: float = 0.5, min_points: int = 10,
                  min_inliers: int = 10, min_inlier_fraction: float = 0.1, doppler_gates_geometry: bool = True,
