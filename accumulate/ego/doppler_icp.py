@@ -40,7 +40,7 @@ takes the nominal 0.1 s (then the Doppler term fixes the translation to ``v dt_n
 em-dicp inherits em-vrr's timing error: 12-13 cm median on the simulated drives), while
 ``interval="estimate"`` (default) makes ``1/dt`` a seventh unknown, initialised at the nominal
 interval and bounded to ``dt_bounds`` x nominal: the Doppler term fixes the velocity, geometry the
-distance travelled (2-3 cm median, against 11-14 cm for em-g-radar; ``docs/ego_motion.md``).
+distance travelled (2-6 cm median, against 7-20 cm for em-g-radar; ``docs/ego_motion.md``).
 Rejected (None with a reason): fewer than ``min_points`` usable detections in either scan, no
 initial velocity (em-vrr failed and no previous estimate), too few static previous detections,
 fewer than ``max(min_inliers, min_inlier_fraction * n)`` weighted correspondences, a singular
