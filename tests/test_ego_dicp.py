@@ -15,31 +15,16 @@ import numpy as np
 import pytest
 
 from accumulate.ego import make_estimator
-from accumulate.ego.oracle import exact_motion
-from radsim.geometry import relative_pose_error
-
-Simulator = pytest.importorskip("radsim.simulator").Simulator
+from ego_helpers import frames_of, motion_errors
 
 
-def frames_of(scenario, n, **kw):
-    sim = Simulator(scenario, seed=0, frames=n, lidar=False, **kw)
-    return [sim.frame(i) for i in range(len(sim))]
 
-
-def errors(name, frames, **options):
-    est = make_estimator(name, **options).estimate_sequence([f.observation for f in frames])
-    assert est[0].reason == "first frame"
-    out = []
-    for a, b, e in zip(frames, frames[1:], est[1:]):
-        assert e.ok, (name, e.reason)
-        t, r = relative_pose_error(e.T_cur_prev, exact_motion(a.truth, b.truth))
-        out.append((t, np.rad2deg(r)))
-    return np.array(out), est
 
 
 def test_ideal_radar_with_stamps_recovers_the_motion():
-    frames = frames_of("straight", 6, radar="ideal", odometry="none", timing={"expose_radar_timestamp": True})
-    err, est = errors("em-dicp", frames)
+    frames = frames_of("straight", 6, lidar=False, radar="ideal", odometry="none",
+                       timing={"expose_radar_timestamp": True})
+    err, est = motion_errors("em-dicp", frames)
     assert all(e.info["dt_source"] == "radar capture" for e in est[1:])
     assert err[:, 0].max() < 3e-3 and err[:, 1].max() < 0.5, err
 
@@ -47,15 +32,15 @@ def test_ideal_radar_with_stamps_recovers_the_motion():
 def test_default_radar_beats_gicp_on_radar():
     """urban seed 0, 16 frames: measured em-dicp 3.0 cm vs em-g-radar 10.4 cm median (40 frames:
     3.1 vs 14.4 cm); asserted with a factor 2 of margin."""
-    frames = frames_of("urban", 16)
-    dicp, _ = errors("em-dicp", frames)
-    gicp, _ = errors("em-g-radar", frames)
+    frames = frames_of("urban", 16, lidar=False)
+    dicp, _ = motion_errors("em-dicp", frames)
+    gicp, _ = motion_errors("em-g-radar", frames)
     assert 2.0 * np.median(dicp[:, 0]) < np.median(gicp[:, 0]), (np.median(dicp[:, 0]), np.median(gicp[:, 0]))
 
 
 @pytest.fixture(scope="module")
 def two_scans():
-    return [f.observation for f in frames_of("straight", 2)]
+    return [f.observation for f in frames_of("straight", 2, lidar=False)]
 
 
 def run_pair(obs, **options):

@@ -13,29 +13,13 @@ import numpy as np
 import pytest
 
 from accumulate.ego import make_estimator
+from ego_helpers import frames_of, motion_errors
 from accumulate.ego.average import MovingAverageEgo
-from accumulate.ego.oracle import exact_motion
-from radsim.geometry import relative_pose_error
 
-Simulator = pytest.importorskip("radsim.simulator").Simulator
 
 EXPOSED = {"expose_radar_timestamp": True}
 
 
-def frames_of(scenario, n, **kw):
-    sim = Simulator(scenario, seed=0, frames=n, **kw)
-    return [sim.frame(i) for i in range(len(sim))]
-
-
-def errors(name, frames, **options):
-    est = make_estimator(name, **options).estimate_sequence([f.observation for f in frames])
-    assert est[0].reason == "first frame"
-    out = []
-    for a, b, e in zip(frames, frames[1:], est[1:]):
-        assert e.ok, (name, e.reason)
-        t, r = relative_pose_error(e.T_cur_prev, exact_motion(a.truth, b.truth))
-        out.append((t, np.rad2deg(r)))
-    return np.array(out)
 
 
 @pytest.fixture(scope="module")
@@ -45,14 +29,14 @@ def straight_ideal():
 
 @pytest.mark.parametrize("name,trans_tol", [("em-p", 1e-9), ("em-so", 1e-9), ("em-vrr", 1e-6), ("em-kf", 1e-6)])
 def test_exact_on_straight_with_ideal_sensors(straight_ideal, name, trans_tol):
-    err = errors(name, straight_ideal)
+    err = motion_errors(name, straight_ideal)[0]
     assert err[:, 0].max() < trans_tol and err[:, 1].max() < 1e-5, err
 
 
 def test_vod_timing_without_stamps_is_what_the_paper_saw(straight_ideal):
     """Same drive, stamps hidden: 0.1 s assumed while scans are 77/154 ms apart -> up to 0.23 m."""
     hidden = [f for f in frames_of("straight", 6, lidar=False, radar="ideal", odometry="none")]
-    err = errors("em-vrr", hidden)
+    err = motion_errors("em-vrr", hidden)[0]
     speed = np.linalg.norm(hidden[1].truth.radar_velocity)
     dts = np.diff([f.truth.radar_capture_time for f in hidden])
     np.testing.assert_allclose(err[:, 0], speed * np.abs(dts - 0.1), atol=1e-5)
@@ -61,7 +45,7 @@ def test_vod_timing_without_stamps_is_what_the_paper_saw(straight_ideal):
 def test_em_p_with_poses_at_capture_time_needs_no_retiming():
     frames = frames_of("urban", 5, lidar=False, radar="ideal", odometry="none",
                        timing={"pose_timing": "radar", **EXPOSED})
-    err = errors("em-p", frames, retime=False)
+    err = motion_errors("em-p", frames, retime=False)[0]
     assert err[:, 0].max() < 1e-9 and err[:, 1].max() < 1e-5
 
 
@@ -78,17 +62,17 @@ def test_urban_ideal_lidar_gicp_doppler_and_objects():
     frames = frames_of("urban", 4, radar="ideal", odometry="none", timing=EXPOSED)
     # GICP on the lidar: 0.25 m voxels, 2 cm range noise; measured 0.4 cm median / 1 cm max and
     # 0.05 deg max here (the scan-pattern bias that remains after the ground is removed).
-    err = errors("em-g-lidar", frames)
+    err = motion_errors("em-g-lidar", frames)[0]
     assert np.median(err[:, 0]) < 0.01 and err[:, 0].max() < 0.02 and err[:, 1].max() < 0.1
     # Doppler: exact translation up to the change of twist within one interval (grade changes);
     # the pitch rate is unobservable from one radar, so the rotation error is at most |q| dt.
-    err = errors("em-vrr", frames)
+    err = motion_errors("em-vrr", frames)[0]
     q_dt = [np.rad2deg(np.linalg.norm(b.truth.radar_angular_velocity))
             * (b.truth.radar_capture_time - a.truth.radar_capture_time) for a, b in zip(frames, frames[1:])]
     assert err[:, 0].max() < 0.003 and np.all(err[:, 1] <= np.array(q_dt) + 0.01)
     # Labelled static objects: exact centres, tick-timed then retimed (acceleration <= 1.5 m/s^2,
     # 0.1 s ticks, <= 40 ms capture offset -> < 6 mm).
-    assert errors("em-so", frames)[:, 0].max() < 0.006
+    assert motion_errors("em-so", frames)[0][:, 0].max() < 0.006
 
 
 def test_default_radar_vrr_speed_within_noise_model_bound():
