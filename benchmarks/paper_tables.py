@@ -52,7 +52,7 @@ CONFIG = {
     "radar": "vod",  # radar preset
     "lidar": True,  # needed by em-g-lidar / em-mg-lidar and by sCD
     "ego_methods": ["em-p", "em-g-lidar", "em-mg-lidar", "em-g-radar", "em-vrr", "em-vrr-angle",
-                    "em-so", "em-kf", "em-oracle"],
+                    "em-so", "em-kf", "em-dicp", "em-oracle"],  # em-dicp: ours, not in the paper
     "scans": 5,  # Tables 1 and 3
     "horizons": [1, 3, 5, 8, 10],  # Table 2
     "table2_dyn": ["none", "dyn-gt"],  # with em-p
@@ -304,6 +304,10 @@ def _timing_finding(t1, t2, t3, config):
             f"the radar's capture stamps are exposed and the pose motion is rescaled to the capture interval "
             f"({100 * share:.0f} % of it is timing, the rest odometry noise); 5-scan static error "
             f"{p['static_err_median_m']:.3f} m vs {e['static_err_median_m']:.3f} m.")
+    d = by.get("em-dicp")
+    if d is not None and isinstance(d["estimated"], int):
+        text += (f" em-dicp (ours, not in the paper), which fits the scan interval from the radar data, gets "
+                 f"{d['rpe_trans_median_m']:.3f} m (static error {d['static_err_median_m']:.3f} m) without stamps.")
     st = [(r["scans"], r["static_err_median_m"]) for r in t2 if (r["ego"], r["dyn"]) == ("em-p", "none") and r["scans"] > 1]
     if len(st) >= 2:
         text += (f" The static error does not grow with the horizon ({', '.join(f'{v:.2f}' for _, v in st)} m at "
