@@ -54,15 +54,18 @@ def run(args) -> int:
 
     with tqdm(total=3, desc="score", unit="step", disable=quiet) as bar:
         bar.set_postfix_str("ego-motion")
-        ego_rows, per_frame, _ = score_methods(frames, "all")
+        ego_rows, per_frame, estimates = score_methods(frames, "all")
+        estimates = {name: [ests] for name, ests in estimates.items()}  # one sequence
         write_csv(out / "ego_results.csv", ego_rows, SUMMARY_COLUMNS)
         bar.update()
         bar.set_postfix_str("accumulation, every estimator")
-        rows = score_accumulation([frames], egos="all", dyns=["none", "dyn-oracle"], scans=args.scans)
+        rows = score_accumulation([frames], egos="all", dyns=["none", "dyn-oracle"], scans=args.scans,
+                                  estimates=estimates)
         bar.update()
         bar.set_postfix_str("accumulation, every corrector")
         rows += score_accumulation([frames], egos=list(EGO_FOR_DYN),
-                                   dyns=[d for d in CORRECTORS if d not in ("none", "dyn-oracle")], scans=args.scans)
+                                   dyns=[d for d in CORRECTORS if d not in ("none", "dyn-oracle")], scans=args.scans,
+                                   estimates=estimates)
         rows.sort(key=lambda r: (r["ego"], r["dyn"]))
         write_csv(out / "accumulation_results.csv", rows, COLUMNS)
         bar.update()

@@ -43,17 +43,20 @@ def _names(value, universe) -> list[str]:
     unknown = [n for n in names if n not in universe]
     if unknown:
         raise ValueError(f"unknown names {unknown}; choose from {', '.join(universe)}")
-    return names
+    return list(dict.fromkeys(names))  # each name once, in the given order
 
 
 def score_accumulation(frames_by_sequence, egos="all", dyns="all", scans=5, progress=None,
-                       dyn_options: dict | None = None) -> list[dict]:
+                       dyn_options: dict | None = None, estimates: dict | None = None) -> list[dict]:
     """Score accumulation on simulated sequences; one row (dict of :data:`COLUMNS`) per ego x dyn x scans.
 
     ``frames_by_sequence``: a list of sequences, each a list of Frames with truth, in order.
     ``egos``/``dyns``: names or ``"all"`` (estimators that need lidar are left out when the frames
     have none; ``no-correction`` is added). ``scans``: an int or a list of horizons.
     ``progress``: optional callable ``(done, total, label)``.
+    ``estimates``: optional ``{ego name: [per sequence: list of EgoEstimate]}`` already computed
+    (e.g. by :func:`accumulate.ego.score.score_methods`), so an estimator is not run twice; its
+    ``ego_ms_per_frame`` is then NaN (not measured here).
     """
     seqs = [list(s) for s in frames_by_sequence if len(s)]
     all_frames = [f for s in seqs for f in s]
@@ -71,8 +74,13 @@ def score_accumulation(frames_by_sequence, egos="all", dyns="all", scans=5, prog
     rows = []
     for ego in ego_names:
         motions, ego_ms = [], 0.0
-        for s in seqs:
-            ests, ms = run_method(ego, s)
+        given = (estimates or {}).get(ego)
+        if given is not None and len(given) != len(seqs):
+            raise ValueError(f"estimates[{ego!r}] has {len(given)} sequences, the frames {len(seqs)}")
+        for k, s in enumerate(seqs):
+            ests, ms = (given[k], float("nan")) if given is not None else run_method(ego, s)
+            if len(ests) != len(s):
+                raise ValueError(f"{ego}: {len(ests)} estimates for the {len(s)} frames of sequence {k}")
             motions.append([e.T_cur_prev for e in ests])
             ego_ms += ms * len(s)
         ego_ms /= len(all_frames)

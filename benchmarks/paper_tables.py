@@ -113,12 +113,15 @@ def with_capture_stamps(frames: list[Frame]) -> list[Frame]:
 # --------------------------------------------------------------------------------------------
 # scoring (library calls; this file only pools and formats)
 # --------------------------------------------------------------------------------------------
-def ego_scores(seqs, methods, chamfer: bool) -> dict[str, dict]:
-    """Pose error and sCD per method, pooled over the frames of every sequence."""
-    per_frame, ms = [], {}
+def ego_scores(seqs, methods, chamfer: bool) -> tuple[dict[str, dict], dict[str, list]]:
+    """Pose error and sCD per method, pooled over the frames of every sequence, and the estimates
+    (``{method: [per sequence: EgoEstimates]}``) so that the accumulation does not rerun them."""
+    per_frame, ms, estimates = [], {}, {}
     for frames in seqs:
-        summary, rows, _ = score_methods(frames, methods, chamfer=chamfer)
+        summary, rows, ests = score_methods(frames, methods, chamfer=chamfer)
         per_frame += rows
+        for name, e in ests.items():
+            estimates.setdefault(name, []).append(e)
         for s in summary:
             ms.setdefault(s["method"], []).append((s["ms_per_frame"], len(frames)))
     out = {}
@@ -133,16 +136,16 @@ def ego_scores(seqs, methods, chamfer: bool) -> dict[str, dict]:
             "rpe_rot_mean_deg": nanstat(r, np.mean),
             "ego_ms_per_frame": sum(m * n for m, n in ms[name]) / sum(n for _, n in ms[name]),
         }
-    return out
+    return out, estimates
 
 
 def nanstat(x, fn) -> float:
     return float(fn(x)) if len(x) and np.isfinite(x).any() else float("nan")
 
 
-def accumulation(seqs, egos, dyns, scans, label_split: bool = False) -> list[dict]:
+def accumulation(seqs, egos, dyns, scans, label_split: bool = False, estimates=None) -> list[dict]:
     """score_accumulation's rows (pooled over sequences), optionally with the tails split by labels."""
-    rows = score_accumulation(seqs, egos=egos, dyns=dyns, scans=scans)
+    rows = score_accumulation(seqs, egos=egos, dyns=dyns, scans=scans, estimates=estimates)
     rows = [{k: r.get(k, float("nan")) for k in ACC_COLUMNS} for r in rows]
     if label_split:
         for r in rows:
@@ -192,13 +195,15 @@ def pick(rows, ego, dyn, scans) -> dict:
 def table1(seqs, config) -> list[dict]:
     has_lidar = all(f.observation.lidar is not None for s in seqs for f in s)
     methods = [m for m in config["ego_methods"] if has_lidar or m not in NEEDS_LIDAR]
-    ego = ego_scores(seqs, methods, chamfer=has_lidar)
-    acc = accumulation(seqs, [BASELINE] + methods, ["none"], config["scans"])
+    ego, estimates = ego_scores(seqs, methods, chamfer=has_lidar)
+    acc = accumulation(seqs, [BASELINE] + methods, ["none"], config["scans"], estimates=estimates)
     order = [BASELINE] + methods
     if config.get("stamps_diagnostic") and "em-p" in methods:
         exposed = [with_capture_stamps(s) for s in seqs]
-        ego[EXPOSED] = ego_scores(exposed, ["em-p"], chamfer=has_lidar)["em-p"]
-        acc += [dict(r, ego=EXPOSED) for r in accumulation(exposed, ["em-p"], ["none"], config["scans"])]
+        ego_x, est_x = ego_scores(exposed, ["em-p"], chamfer=has_lidar)
+        ego[EXPOSED] = ego_x["em-p"]
+        acc += [dict(r, ego=EXPOSED) for r in accumulation(exposed, ["em-p"], ["none"], config["scans"],
+                                                           estimates=est_x)]
         order.append(EXPOSED)
     rows = []
     for name in order:
