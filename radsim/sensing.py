@@ -55,6 +55,8 @@ class SceneSensor:
         self._wheel_centers = np.zeros((len(sc.actors) + 1, W, 3))
         for i, a in enumerate(sc.actors):
             self._wheel_centers[i, :len(a.mesh.wheel_centers)] = a.mesh.wheel_centers
+        self._T_object_world = inv_T(sc.objects.T_world_object)  # static objects never move
+        self._instance = sc.instance_of_object
         self._time = None
         self._actor_state = None
         self._caster_time = None
@@ -96,7 +98,7 @@ class SceneSensor:
         objects = self.scenario.objects
         labelled_static = (actor < 0) & (objects.track_id[obj] >= 0)
         if labelled_static.any():
-            body[labelled_static] = apply_T(inv_T(objects.T_world_object[obj[labelled_static]]), point[labelled_static])
+            body[labelled_static] = apply_T(self._T_object_world[obj[labelled_static]], point[labelled_static])
         on_actor = actor >= 0
         if on_actor.any():
             a = actor[on_actor]
@@ -167,7 +169,7 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
     return RadarReturns(
         xyz=(hits.point - origin) @ R,
         v_r=v_r,
-        instance=sensor.scenario.instance_of_object[hits.object_index],
+        instance=sensor._instance[hits.object_index],
         object_index=hits.object_index,
         material=hits.material,
         cos_incidence=np.abs(np.einsum("ij,ij->i", hits.normal, u)),
