@@ -158,7 +158,7 @@ def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed) -> str:
         f"Scenario `{args.scenario}`, seed {args.seed}: {len(frames)} delivered frames (10 Hz), "
         f"{len(sim.scenario.actors)} moving actors, default `vod` radar "
         f"({np.mean([len(f.radar) for f in frames]):.0f} points a scan), 64-beam lidar, noisy odometry. "
-        f"Radar captured at ~13 Hz: intervals between delivered scans {sorted(set(np.round(intervals).astype(int)))} ms. "
+        f"Radar captured at ~13 Hz: intervals between delivered scans {sorted({int(x) for x in np.round(intervals)})} ms. "
         f"Wall time {elapsed:.0f} s.",
         "",
         "## Ego-motion, against the exact radar motion between capture times",
