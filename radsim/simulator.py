@@ -21,6 +21,7 @@ length of the sequence. One delivered frame (VoD timing):
 """
 from __future__ import annotations
 
+import inspect
 import math
 from functools import lru_cache
 from dataclasses import asdict, is_dataclass
@@ -29,7 +30,7 @@ import numpy as np
 
 from .frame import Frame, Observation, Truth
 from .geometry import inv_T
-from .scenario import Scenario, make_scenario
+from .scenario import PRESETS, Scenario, make_scenario
 from .sensing import RadarRays, SceneSensor, radar_returns
 from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
 from .sensors.lidar import LidarConfig, LidarModel
@@ -67,7 +68,9 @@ class Simulator:
         scenario: preset name (``"straight"``, ``"urban"``, ``"intersection"``) or a Scenario.
         seed: seeds the scenario (placements, actors) and every sensor's noise.
         sequence: index of this sequence in a dataset (splits the random streams).
-        frames: number of delivered frames (default: the scenario's duration at 10 Hz).
+        frames: number of delivered frames (default: the scenario's duration at 10 Hz). The scene
+            does not depend on it: frame ``j`` is the same for any ``frames > j`` (up to the
+            preset's 20 s; asking for more frames lengthens the scenario, which changes it).
         lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
         radar: radar preset name (``"vod"``, ``"ideal"``), a ``RadarConfig`` or a ``RadarModel``.
         timing: ``TimingConfig`` or dict of its fields (13 Hz capture, 10 Hz delivery by default).
@@ -98,7 +101,11 @@ class Simulator:
             self.scenario = scenario
         else:
             if frames is not None and "duration" not in scenario_options:
-                scenario_options["duration"] = (frames - 1) / self.timing.lidar_rate_hz + 0.5
+                # the scene must not depend on how many frames are asked for: keep the preset's
+                # own duration (20 s) and lengthen it only when more frames are wanted
+                need = (frames - 1) / self.timing.lidar_rate_hz
+                if need > _preset_duration(scenario):
+                    scenario_options["duration"] = need + 0.5
             self.scenario = make_scenario(scenario, self.seed + 1000 * self.sequence, **scenario_options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
@@ -221,6 +228,14 @@ class Simulator:
         ray_index = np.arange(len(self.lidar))[rays][hits.ray]
         points, valid = self.lidar.measure(ray_index, hits.distance, cos_inc, hits.material, rng)
         return points, self.scenario.instance_of_object[hits.object_index[valid]]
+
+
+def _preset_duration(name: str) -> float:
+    """The default ``duration`` of a scenario preset (its function's keyword default)."""
+    fn = PRESETS.get(name)
+    if fn is None:
+        return 0.0  # make_scenario raises the clear error
+    return float(inspect.signature(fn).parameters["duration"].default)
 
 
 def _single_threaded_blas():

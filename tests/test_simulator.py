@@ -271,3 +271,12 @@ def test_wheel_points_roll_without_slip():
     assert v_total == pytest.approx(speed[k] * (1.0 - depth / r), rel=1e-9)
     spin, phase, rate = sc.micro_motion(speed, station)
     assert spin[k] == pytest.approx(speed[k] / r)
+
+
+def test_the_scene_does_not_depend_on_the_number_of_frames():
+    a = Simulator("urban", seed=4, frames=5, lidar=False)
+    b = Simulator("urban", seed=4, frames=40, lidar=False)
+    fa, fb = a.frame(3), b.frame(3)
+    assert fa.radar.tobytes() == fb.radar.tobytes()  # includes v_r_compensated (odometry velocity)
+    assert fa.poses.T_odom_camera.tobytes() == fb.poses.T_odom_camera.tobytes()  # odometry drift
+    assert len(a.scenario.actors) == len(b.scenario.actors)

@@ -10,6 +10,10 @@ Which labelled objects are static is decided without truth, in two steps:
    EM-P's timing error at city speed) of its new centre. Moving cars fail this.
    A second pass refits on the kept objects and re-gates with the fit itself (``gate``), which
    also works without odometry.
+3. trimming: an object that moves slowly (a car creeping along, a pedestrian about to cross)
+   passes the gate, so the fit is repeated without its worst object while that object's residual
+   exceeds ``trim_factor`` times the median residual and ``trim_floor`` (default 3x and 5 cm:
+   static objects' residuals are their label noise, a mover's is its own displacement).
 
 The fit solves ``R c_prev + t = c_cur`` (``Rotation.align_vectors`` on centred points,
 ``t = mean_cur - R mean_prev``); None when fewer than three objects remain or when they are
@@ -48,13 +52,16 @@ def spread(points: np.ndarray) -> float:
 
 
 class StaticObjectEgo(EgoEstimator):
-    """``em-so``. Options: ``classes``, ``gate`` (m), ``min_spread`` (m), ``use_odometry``, ``retime``."""
+    """``em-so``. Options: ``classes``, ``gate`` (m), ``min_spread`` (m), ``use_odometry``, ``retime``,
+    ``trim_factor``, ``trim_floor`` (m)."""
 
     name = "em-so"
 
     def __init__(self, classes=STATIC_CLASSES, gate: float = 0.5, min_spread: float = 0.5,
-                 use_odometry: bool = True, retime: bool = True) -> None:
+                 use_odometry: bool = True, retime: bool = True, trim_factor: float = 3.0,
+                 trim_floor: float = 0.05) -> None:
         self.classes = tuple(classes)
+        self.trim_factor, self.trim_floor = trim_factor, trim_floor
         self.retime = retime
         self.gate = gate
         self.min_spread = min_spread
@@ -82,6 +89,16 @@ class StaticObjectEgo(EgoEstimator):
         near = np.linalg.norm(apply_T(T, pa) - pb, axis=1) < self.gate
         if 3 <= near.sum() < len(common) and spread(pa[near]) >= self.min_spread:
             pa, pb, common = pa[near], pb[near], common[near]
+            T = kabsch(pa, pb)
+        while len(common) > 3:  # a handful of objects: drop the worst while it stands out
+            r = np.linalg.norm(apply_T(T, pa) - pb, axis=1)
+            worst = int(np.argmax(r))
+            if r[worst] <= max(self.trim_factor * np.median(r), self.trim_floor):
+                break
+            keep = np.arange(len(common)) != worst
+            if spread(pa[keep]) < self.min_spread:
+                break
+            pa, pb, common = pa[keep], pb[keep], common[keep]
             T = kabsch(pa, pb)
         factor = retime_factor(prev, cur) if self.retime else None
         if factor is not None:

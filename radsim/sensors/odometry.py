@@ -4,8 +4,9 @@ Noise: the reported ego pose is ``T_true @ exp(drift_j + white_j)`` (6-vector in
 translation m, rotation vector rad); ``drift`` is a random walk (sigma grows with the square
 root of time), ``white`` is independent per frame. The radar velocity that the radar uses for
 ``v_r_compensated`` comes from the same odometry (wheel speed + IMU), with white noise.
-The noise of a whole sequence is drawn once from the sequence's own seed, so any frame can be
-regenerated alone (a few floats per frame, not per point).
+Each frame's noise comes from its own random stream ``(seed, sequence, odometry, frame)``; the
+drift at frame j is the sum of the steps of frames 0..j (computed once per sequence: a few floats
+per frame, not per point), so any frame can be regenerated alone.
 """
 from __future__ import annotations
 
@@ -51,16 +52,19 @@ class Odometry:
     def __init__(self, config: OdometryConfig, seed: int, sequence: int, n_frames: int, dt: float):
         config.validate()
         self.config = config
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, ODOMETRY_SENSOR_CODE)))
         c = config
         sig_drift = np.array([c.drift_trans_m_per_sqrt_s] * 3 + [np.deg2rad(c.drift_rot_deg_per_sqrt_s)] * 3)
         sig_white = np.array([c.white_trans_m] * 3 + [np.deg2rad(c.white_rot_deg)] * 3)
         # planar vehicle: vertical drift and roll/pitch drift are 10x smaller than in-plane drift
         planar = np.array([1.0, 1.0, 0.1, 0.1, 0.1, 1.0])
-        steps = rng.standard_normal((n_frames, 6)) * sig_drift * planar * np.sqrt(dt)
-        self._drift = np.cumsum(steps, axis=0)
-        self._white = rng.standard_normal((n_frames, 6)) * sig_white
-        self._vel = rng.standard_normal((n_frames, 3)) * c.velocity_noise_mps
+        # each frame's draws come from its own stream, so frame j's noise does not depend on how
+        # many frames the sequence has; the drift is the running sum of the per-frame steps
+        draws = np.array([
+            np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, ODOMETRY_SENSOR_CODE, j)))
+            .standard_normal(15) for j in range(n_frames)]).reshape(n_frames, 15)
+        self._drift = np.cumsum(draws[:, :6] * sig_drift * planar * np.sqrt(dt), axis=0)
+        self._white = draws[:, 6:12] * sig_white
+        self._vel = draws[:, 12:15] * c.velocity_noise_mps
         self.n_frames = n_frames
 
     def _check(self, j):
