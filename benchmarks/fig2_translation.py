@@ -82,6 +82,46 @@ def rank_correlation(scenarios=("straight", "urban"), seeds=(0, 1), frames=10):
     return rows
 
 
+def pattern_period(radar_hz: float, lidar_hz: float = 10.0, n: int = 80) -> int:
+    """Smallest p (frames) with capture_interval[k + p] == capture_interval[k]: the exact repeat of
+    the delivered scans' spacing for a (radar, lidar) rate pair."""
+    from radsim.sensors.timing import Clock, TimingConfig
+
+    cfg = TimingConfig(radar_rate_hz=radar_hz, lidar_rate_hz=lidar_hz, tolerance_s=0.5 / radar_hz + 1e-9)
+    dt = np.round(Clock(cfg).capture_intervals(n), 6)
+    return next(p for p in range(1, n // 2) if np.array_equal(dt[p:], dt[:-p]))
+
+
+def findings(stats: dict) -> list[str]:
+    """Which timing model shows the paper's Fig. 2 pattern (oscillating EM-P and EM-G-Lidar,
+    smooth EM-vrr and EM-mG-Lidar), read off the std of each method's per-frame translation."""
+    osc = 0.05  # m: a std above this is an oscillation (the exact motion's is ~0.15 m at 15 km/h)
+    out = ["## Which timing model explains the paper's Fig. 2?", "",
+           "| timing model | em-p | em-g-lidar | em-vrr | em-mg-lidar | paper's pattern |", "|---|---|---|---|---|---|"]
+    for model, st in stats.items():
+        kind = {m: ("oscillates" if st[m] > osc else "smooth") for m in ("em-p", "em-g-lidar", "em-vrr", "em-mg-lidar")}
+        paper = (kind["em-p"], kind["em-g-lidar"], kind["em-vrr"], kind["em-mg-lidar"]) == \
+            ("oscillates", "oscillates", "smooth", "smooth")
+        partial = kind["em-p"] == "oscillates" and kind["em-vrr"] == "smooth" and kind["em-mg-lidar"] == "smooth"
+        verdict = "yes" if paper else ("EM-P, EM-vrr and EM-mG yes; EM-G-Lidar no" if partial else "no")
+        out.append(f"| `{model}` | {kind['em-p']} | {kind['em-g-lidar']} | {kind['em-vrr']} | {kind['em-mg-lidar']} | {verdict} |")
+    p13, p1167 = pattern_period(13.0), pattern_period(70.0 / 6.0)
+    out += ["", f"Oscillation = std of the per-frame forward translation above {osc} m. The exact radar motion "
+            f"always oscillates under VoD timing: delivered scans are 77 or 154 ms apart. Its spacing repeats "
+            f"exactly every {p13} frames at 13 Hz / 10 Hz (13 captures per 10 ticks: 3 double gaps per {p13} "
+            f"frames, dominant period 10/3 frames). EM-P oscillates like the exact motion only when the poses are "
+            f"sampled at the radar capture (`poses-at-radar`, or odometry at 100 Hz taken nearest the capture); "
+            f"with poses at the delivery tick (VoD's documented behaviour) it is smooth and off by the timing "
+            f"error. The simulated lidar sweeps are exactly 100 ms apart, so EM-G-Lidar stays smooth unless the "
+            f"radar stamps are exposed and its motion is retimed to the capture interval: its oscillation in the "
+            f"paper needs timing error between the lidar sweeps themselves (a constant "
+            f"`lidar_timestamp_error_s` does not make one). A {6}-frame period, as in the paper, does not follow from 13 Hz: "
+            f"the spacing repeats every {pattern_period(70.0 / 6.0)} frames for a radar at 11.67 Hz "
+            f"(7 captures per 6 ticks), every {p13} at 13 Hz.", ""]
+    assert p1167 == 6
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=40)
@@ -93,6 +133,7 @@ def main() -> int:
              "VoD-like radar, default lidar and odometry noise. Per method: mean, std (oscillation) and "
              "dominant period (frames) of the per-frame forward translation; RPE = mean exact translation error.", ""]
     t0 = time.time()
+    stats = {}
     for model, timing in TIMING_MODELS.items():
         sim = Simulator("straight", seed=0, frames=args.frames, speed_kmh=15.0, timing=timing)
         fr = [sim.frame(i) for i in range(len(sim))]
@@ -107,7 +148,9 @@ def main() -> int:
             x = series(per_frame, m)
             e = series(per_frame, m, "rpe_trans_m")
             lines.append(f"| {m} | {x.mean():.3f} | {x.std():.3f} | {dominant_period(x):.1f} | {e.mean():.3f} |")
+            stats.setdefault(model, {})[m] = float(x.std())
         lines.append("")
+    lines += findings(stats)
     corr = rank_correlation(frames=args.corr_frames)
     lines += ["## Does sCD rank the methods as the exact error does?", "",
               f"Spearman rank correlation between mean sCD and mean exact translation error over the methods "
