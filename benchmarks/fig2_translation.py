@@ -28,6 +28,8 @@ TIMING_MODELS = {
     "odometry-100hz-radar": {"pose_timing": "odometry", "odometry_reference": "radar", "odometry_phase_s": 0.005},
     # the radar's own stamps exposed to the methods (not available in VoD)
     "stamps-exposed": {"expose_radar_timestamp": True},
+    # lidar sweeps off their 10 Hz stamps by a random 15 ms (clock sync), poses taken at the sweeps
+    "lidar-jitter": {"lidar_jitter_s": 0.015, "pose_timing": "lidar"},
 }
 
 
@@ -112,10 +114,12 @@ def findings(stats: dict) -> list[str]:
             f"frames, dominant period 10/3 frames). EM-P oscillates like the exact motion only when the poses are "
             f"sampled at the radar capture (`poses-at-radar`, or odometry at 100 Hz taken nearest the capture); "
             f"with poses at the delivery tick (VoD's documented behaviour) it is smooth and off by the timing "
-            f"error. The simulated lidar sweeps are exactly 100 ms apart, so EM-G-Lidar stays smooth unless the "
+            f"error. With the other models the lidar sweeps are exactly 100 ms apart, so EM-G-Lidar stays smooth unless the "
             f"radar stamps are exposed and its motion is retimed to the capture interval: its oscillation in the "
             f"paper needs timing error between the lidar sweeps themselves (a constant "
-            f"`lidar_timestamp_error_s` does not make one). A {6}-frame period, as in the paper, does not follow from 13 Hz: "
+            f"`lidar_timestamp_error_s` does not make one); `lidar-jitter` adds that (15 ms random error of each "
+            f"sweep's instant, poses taken at the sweeps) and gives the paper's pattern, without its strict "
+            f"periodicity. A {6}-frame period, as in the paper, does not follow from 13 Hz: "
             f"the spacing repeats every {pattern_period(70.0 / 6.0)} frames for a radar at 11.67 Hz "
             f"(7 captures per 6 ticks), every {p13} at 13 Hz.", ""]
     assert p1167 == 6

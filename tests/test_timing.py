@@ -124,3 +124,17 @@ def test_jitter_beyond_tolerance_raises():
     with pytest.raises(NoRadarScanError, match="beyond tolerance"):
         for j in range(2000):
             clock.radar_scan(j)
+
+
+def test_lidar_jitter_moves_the_sweep_not_the_stamp_and_poses_can_follow_the_sweep():
+    cfg = TimingConfig(lidar_jitter_s=0.01, pose_timing="lidar")
+    a, b = Clock(cfg, seed=3, sequence=1), Clock(cfg, seed=3, sequence=1)
+    offsets = np.array([a.lidar_time(j) - a.delivery_time(j) for j in range(400)])
+    assert [a.delivery_time(j) for j in range(5)] == [j / 10.0 for j in range(5)]  # stamps stay on the grid
+    # sample std of 400 normal draws: within 4 standard errors (sigma / sqrt(2 n)) of 0.01 s
+    assert abs(offsets.std() - 0.01) < 4 * 0.01 / np.sqrt(800)
+    assert abs(offsets.mean()) < 4 * 0.01 / np.sqrt(400)
+    assert b.lidar_time(77) == a.lidar_time(77)  # random access reproduces the frame's draw
+    assert a.pose_time(5) == a.lidar_time(5)
+    with pytest.raises(ValueError, match="lidar_jitter_s"):
+        Clock(TimingConfig(lidar_jitter_s=0.05))

@@ -34,7 +34,7 @@ import numpy as np
 
 CLOCK_SENSOR_CODE = 5  #: sensor code of the clock in the per-(sequence, sensor, index) seed split
 
-POSE_TIMINGS = ("delivery", "radar", "odometry")
+POSE_TIMINGS = ("delivery", "radar", "lidar", "odometry")
 ODOMETRY_REFERENCES = ("delivery", "radar", "lidar")
 
 # Two captures closer than this (s) to being equally near the delivery tick count as a tie.
@@ -58,7 +58,9 @@ class TimingConfig:
             Default 0.04 (VoD attaches the nearest radar scan within 0.04 s).
         pose_timing: when the odometry poses of a frame are sampled:
             ``"delivery"`` (default, as VoD: poses at the lidar frame time), ``"radar"`` (at the
-            exact radar capture time: what an ideal pipeline would attach) or ``"odometry"``
+            exact radar capture time: what an ideal pipeline would attach), ``"lidar"`` (at the
+            true lidar sweep instant, which differs from the stamp by the lidar timestamp error
+            and jitter: poses attached to the sweeps themselves) or ``"odometry"``
             (the odometry sample, at ``odometry_rate_hz`` with ``odometry_phase_s``, nearest to
             the time named by ``odometry_reference``).
         odometry_rate_hz: odometry output rate for ``pose_timing="odometry"``. Default 100.0
@@ -69,7 +71,9 @@ class TimingConfig:
             ``"delivery"`` (default, the lidar stamp), ``"radar"`` (the radar capture) or
             ``"lidar"`` (the true sweep time).
         lidar_timestamp_error_s: constant offset of the true sweep instant from the lidar stamp,
-            ``lidar_time = delivery_time + lidar_timestamp_error_s``. Default 0.0.
+            ``lidar_time = delivery_time + lidar_timestamp_error_s + jitter_j``. Default 0.0.
+        lidar_jitter_s: standard deviation of a per-sweep random error of the true sweep instant
+            around its stamp (clock synchronisation noise), drawn per frame. Default 0.0.
         expose_radar_timestamp: put the radar's own capture stamp into the observation
             (``Observation.radar_timestamp``). Default False, like VoD.
     """
@@ -84,6 +88,7 @@ class TimingConfig:
     odometry_phase_s: float = 0.0
     odometry_reference: str = "delivery"
     lidar_timestamp_error_s: float = 0.0
+    lidar_jitter_s: float = 0.0
     expose_radar_timestamp: bool = False
 
     def validate(self) -> None:
@@ -101,6 +106,9 @@ class TimingConfig:
             raise ValueError(
                 f"TimingConfig.radar_jitter_s={self.radar_jitter_s} s is over a quarter of the radar "
                 f"period ({0.25 / self.radar_rate_hz:.4f} s): captures would reorder; use a smaller jitter")
+        if not (np.isfinite(self.lidar_jitter_s) and 0 <= self.lidar_jitter_s <= 0.25 / self.lidar_rate_hz):
+            raise ValueError(f"TimingConfig.lidar_jitter_s must be in [0, {0.25 / self.lidar_rate_hz:.4f}] s "
+                             f"(a quarter of the lidar period), got {self.lidar_jitter_s!r}")
         if self.pose_timing not in POSE_TIMINGS:
             raise ValueError(f"TimingConfig.pose_timing must be one of {POSE_TIMINGS}, got {self.pose_timing!r}")
         if self.odometry_reference not in ODOMETRY_REFERENCES:
@@ -181,8 +189,14 @@ class Clock:
         return self._check_index(j) / self.config.lidar_rate_hz
 
     def lidar_time(self, j: int) -> float:
-        """True instant of the (deskewed) lidar sweep of frame ``j``: stamp + timestamp error."""
-        return self.delivery_time(j) + self.config.lidar_timestamp_error_s
+        """True instant of the (deskewed) lidar sweep of frame ``j``: stamp + timestamp error +
+        the frame's jitter (its own random stream, so any frame is reproducible alone)."""
+        t = self.delivery_time(j) + self.config.lidar_timestamp_error_s
+        if self.config.lidar_jitter_s:
+            key = (self.sequence, CLOCK_SENSOR_CODE, 2, int(j))  # radar captures use (seq, 5, k) / (seq, 5, 0, -k)
+            t += float(np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=key))
+                       .normal(0.0, self.config.lidar_jitter_s))
+        return t
 
     def radar_scan(self, j: int) -> int:
         """Native radar scan counter ``k`` attached to frame ``j``: the capture nearest the tick.
@@ -222,6 +236,8 @@ class Clock:
             return self.delivery_time(j)
         if c.pose_timing == "radar":
             return self.radar_capture_time(j)
+        if c.pose_timing == "lidar":
+            return self.lidar_time(j)
         ref = {"delivery": self.delivery_time, "radar": self.radar_capture_time,
                "lidar": self.lidar_time}[c.odometry_reference](j)
         # nearest odometry sample, ties to the earlier one
