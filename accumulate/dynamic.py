@@ -40,6 +40,8 @@ import numpy as np
 from radsim.frame import Labels
 from radsim.geometry import inv_T
 
+from .registry import build
+
 
 DEFAULT_MARGIN = 0.2  #: m per side: the paper's box extension
 
@@ -424,13 +426,7 @@ CORRECTORS = {
 
 def make_corrector(name: str, **options) -> Corrector:
     """The corrector registered as ``name`` with keyword ``options`` (e.g. ``margin=0.3``)."""
-    try:
-        factory = CORRECTORS[name]
-    except KeyError:
-        raise ValueError(f"unknown dynamic corrector {name!r}; choose from {', '.join(CORRECTORS)}") from None
-    c = factory(**options)
-    c.name = name
-    return c
+    return build(CORRECTORS, name, "dynamic corrector", **options)
 
 
 __all__ = ["CORRECTORS", "Corrector", "BoxCorrector", "RadialVelocityCorrector", "OracleCorrector",

@@ -8,7 +8,7 @@ Distances are metres in the radar frame (x forward, y left, z up); angles radian
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 
 
 @dataclass

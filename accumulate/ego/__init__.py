@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from functools import partial
 
+from ..registry import build
+
 from .average import MovingAverageEgo
 from .base import EgoEstimate, EgoEstimator
 from .doppler import DopplerEgo, fit_radar_velocity
@@ -56,13 +58,7 @@ NEEDS_LIDAR = ("em-g-lidar", "em-mg-lidar")
 
 def make_estimator(name: str, **options) -> EgoEstimator:
     """Build the estimator registered as ``name`` with keyword ``options``."""
-    try:
-        factory = ESTIMATORS[name]
-    except KeyError:
-        raise ValueError(f"unknown ego-motion estimator {name!r}; choose from {', '.join(ESTIMATORS)}") from None
-    est = factory(**options)
-    est.name = name
-    return est
+    return build(ESTIMATORS, name, "ego-motion estimator", **options)
 
 
 __all__ = ["ESTIMATORS", "EgoEstimate", "EgoEstimator", "make_estimator", "fit_radar_velocity",
