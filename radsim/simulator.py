@@ -106,7 +106,7 @@ class Simulator:
                 need = (frames - 1) / self.timing.lidar_rate_hz
                 if need > _preset_duration(scenario):
                     scenario_options["duration"] = need + 0.5
-            self.scenario = make_scenario(scenario, self.seed + 1000 * self.sequence, **scenario_options)
+            self.scenario = make_scenario(scenario, self.seed, self.sequence, **scenario_options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
         if self.n_frames > n_max:

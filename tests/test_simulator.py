@@ -260,7 +260,7 @@ def test_wheel_points_roll_without_slip():
     c = mesh.wheel_centers[0]  # body frame
     height = 0.1  # below the car body (which starts at 0.2 m), so only the wheel is in the way
     side = np.sign(c[1])
-    origin_body = np.array([c[0], side * 5.0, height])
+    origin_body = np.array([c[0], side * (abs(c[1]) + 0.6), height])  # close: no curb or car between
     o = T[k, :3, :3] @ origin_body + T[k, :3, 3]
     d = T[k, :3, :3] @ np.array([0.0, -side, 0.0])
     hits = sim.sensor.cast(t, o, d[None, :])

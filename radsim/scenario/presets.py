@@ -246,10 +246,16 @@ def _ego(route, profile, s_start, d):
 
 # --- presets --------------------------------------------------------------------------------
 
-def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors: int = 4) -> Scenario:
+def scenario_rng(seed: int, sequence: int) -> np.random.Generator:
+    """The scene's own random stream: ``spawn_key=(sequence, 0)`` (sensors use 3-element keys)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, 0)))
+
+
+def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors: int = 4,
+             sequence: int = 0) -> Scenario:
     """Ego at a constant ``speed_kmh`` down a straight urban street with parked cars, poles and a
     few moving actors: the situation of the paper's Fig. 2."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+    rng = scenario_rng(seed, sequence)
     layout = StreetLayout(lanes_per_direction=1)
     route = Route((-60.0, 0.0), 0.0, [(400.0, 0.0)])
     ego_s = 60.0
@@ -262,11 +268,11 @@ def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors:
     return b.build("straight", seed, duration, _ego(route, SpeedProfile(v), ego_s, layout.lane_center(0)))
 
 
-def urban(seed: int, duration: float = 20.0, actors: int | None = None) -> Scenario:
+def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
     """Mixed traffic on a two-lane-per-direction street with two turns; the ego speeds up, slows
     for the turns and may stop; 10-30 actors (cars, lane changes, oncoming traffic, cyclists,
     pedestrians walking and crossing)."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+    rng = scenario_rng(seed, sequence)
     layout = StreetLayout(lanes_per_direction=2, lane_width=3.2)
     first = rng.uniform(40, 90)
     turn1 = rng.choice([-1.0, 1.0]) * np.pi / 2
@@ -296,10 +302,10 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None) -> Scena
     return b.build("urban", seed, duration, _ego(route, SpeedProfile(v_turn, changes), ego_s, layout.lane_center(0)))
 
 
-def intersection(seed: int, duration: float = 20.0, actors: int | None = None) -> Scenario:
+def intersection(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
     """The ego approaches a four-way junction, slows and turns (left or right) into the crossing
     street while crossing traffic and pedestrians pass."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+    rng = scenario_rng(seed, sequence)
     layout = StreetLayout(lanes_per_direction=1)
     turn = rng.choice([-1.0, 1.0]) * np.pi / 2
     approach = rng.uniform(40, 60)  # metres from the ego start to the turn entry
@@ -347,11 +353,11 @@ def intersection(seed: int, duration: float = 20.0, actors: int | None = None) -
 PRESETS = {"straight": straight, "urban": urban, "intersection": intersection}
 
 
-def make_scenario(name: str = "urban", seed: int = 0, **options) -> Scenario:
-    """Build a preset scenario by name; options go to the preset (e.g. ``duration``)."""
+def make_scenario(name: str = "urban", seed: int = 0, sequence: int = 0, **options) -> Scenario:
+    """Build a preset scenario by name for (seed, sequence); options go to the preset (e.g. ``duration``)."""
     if name not in PRESETS:
         raise ValueError(f"unknown scenario preset {name!r}; choose one of: {', '.join(PRESETS)}")
     try:
-        return PRESETS[name](seed, **options)
+        return PRESETS[name](seed, sequence=sequence, **options)
     except TypeError as err:
         raise ValueError(f"scenario {name!r}: bad option ({err}); see radsim.scenario.presets.{name}") from None
