@@ -67,15 +67,15 @@ def main(argv=None) -> int:
         ego = sim.scenario.ego.state(t)
         T = ego.T_world_body[0] @ sim.rig.T_ego_radar
         v = ego.velocity[0] + np.cross(ego.angular_velocity[0], T[:3, 3] - ego.T_world_body[0, :3, 3])
-        sim.sensor._time = sim.sensor._caster_time = None  # force the actor update, as in a real frame
+        sim.sensor._states, sim.sensor._caster_time = {}, None  # force the actor update, as in a real frame
         radar_returns(sim.sensor, t, T, v, sim.radar_rays, sim._radar_dirs)
 
     def lidar_frame(j):
-        sim.sensor._time = sim.sensor._caster_time = None
+        sim.sensor._states, sim.sensor._caster_time = {}, None
         sim.lidar_sweep(j)
 
     def radar_frame(j):
-        sim.sensor._time = sim.sensor._caster_time = None
+        sim.sensor._states, sim.sensor._caster_time = {}, None
         sim.radar_scan(j)
 
     radar_only = Simulator("urban", seed=0, frames=args.frames + 1, lidar=False)

@@ -57,16 +57,20 @@ class SceneSensor:
             self._wheel_centers[i, :len(a.mesh.wheel_centers)] = a.mesh.wheel_centers
         self._T_object_world = inv_T(sc.objects.T_world_object)  # static objects never move
         self._instance = sc.instance_of_object
-        self._time = None
-        self._actor_state = None
+        self._states: dict[float, tuple] = {}  # actor states of the latest time(s) asked for
         self._caster_time = None
 
     def actor_state(self, t: float):
         """Actor states at ``t`` (cached: the lidar, radar and labels of one frame reuse them)."""
-        if self._time != t:
-            self._actor_state = self.scenario.actor_states(t)
-            self._time = t
-        return self._actor_state
+        if t not in self._states:
+            self._states = {t: self.scenario.actor_states(t)}
+        return self._states[t]
+
+    def prefetch_actor_states(self, times) -> None:
+        """Evaluate the actor states of several times in one batched call (a frame's radar and
+        lidar instants), replacing the cache; later :meth:`actor_state` calls at them are lookups."""
+        times = list(dict.fromkeys(times))
+        self._states = dict(zip(times, self.scenario.actor_states_at(times)))
 
     def pose_actors(self, t: float):
         """Move the caster's actors to time ``t`` (only when it changed)."""

@@ -152,6 +152,8 @@ class Simulator:
         if int(j) != j or not 0 <= j < self.n_frames:
             raise IndexError(f"frame index {j!r} out of range 0..{self.n_frames - 1}")
         j = int(j)
+        self.sensor.prefetch_actor_states([self.clock.capture_time(self.clock.radar_scan(j)),
+                                           self.clock.lidar_time(j)])
         radar, rtruth = self.radar_scan(j)
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         rig = self.rig

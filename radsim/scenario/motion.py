@@ -290,25 +290,40 @@ def _kinematics(route: Route, s, sdot, sddot, travelled, lateral, backwards) -> 
 
 def states_at(trajectories: list[Trajectory], t: float) -> MotionState:
     """State of many planar movers (no pitch/roll) at one time, one row each, batched per route."""
-    n = len(trajectories)
-    out = MotionState(np.zeros((n, 4, 4)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n))
+    return states_at_times(trajectories, [t])[0]
+
+
+def states_at_times(trajectories: list[Trajectory], times) -> list[MotionState]:
+    """:func:`states_at` at several times, one state per time, in one batched evaluation.
+
+    The per-mover work is scalar-sized numpy calls whose cost does not depend on the number of
+    times, so evaluating a frame's radar and lidar instants together costs about one call.
+    """
+    tt = np.asarray(times, dtype=np.float64).reshape(-1)
+    n_t, n = len(tt), len(trajectories)
+    outs = [MotionState(np.zeros((n, 4, 4)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
+                        np.zeros(n)) for _ in range(n_t)]
     if n == 0:
-        return out
-    tt = np.array([float(t)])
-    rows = np.zeros((6, n))  # s, sdot, sddot, travelled, backwards, route group
-    lat = np.zeros((3, n))
-    for i, tr in enumerate(trajectories):  # per mover (tens), scalar work only
+        return outs
+    rows = np.zeros((6, n, n_t))  # s, sdot, sddot, travelled, backwards, route group
+    lat = np.zeros((3, n, n_t))
+    for i, tr in enumerate(trajectories):  # per mover (tens), work over the few times only
         s, sdot, sddot, trav = tr._station(tt)
-        rows[:4, i] = s[0], sdot[0], sddot[0], trav[0]
+        rows[:4, i] = s, sdot, sddot, trav
         rows[4, i] = tr.direction < 0
-        lat[:, i] = [x[0] for x in tr.lateral.evaluate(s)]
+        lat[:, i] = tr.lateral.evaluate(s)
     groups: dict[int, list[int]] = {}
     for i, tr in enumerate(trajectories):
         groups.setdefault(id(tr.route), []).append(i)
     for idx in groups.values():
         idx = np.array(idx)
-        m = _kinematics(trajectories[idx[0]].route, rows[0, idx], rows[1, idx], rows[2, idx], rows[3, idx],
-                        lat[:, idx], rows[4, idx] > 0)
-        out.T_world_body[idx], out.velocity[idx], out.angular_velocity[idx] = m.T_world_body, m.velocity, m.angular_velocity
-        out.speed[idx], out.accel[idx], out.station[idx] = m.speed, m.accel, m.station
-    return out
+        # rows of this group mover-major, time-minor: row r is mover idx[r // n_t] at time r % n_t
+        g_rows, g_lat = rows[:, idx].reshape(6, -1), lat[:, idx].reshape(3, -1)
+        m = _kinematics(trajectories[idx[0]].route, g_rows[0], g_rows[1], g_rows[2], g_rows[3], g_lat,
+                        g_rows[4] > 0)
+        for k, out in enumerate(outs):
+            sl = slice(k, None, n_t)
+            out.T_world_body[idx], out.velocity[idx], out.angular_velocity[idx] = \
+                m.T_world_body[sl], m.velocity[sl], m.angular_velocity[sl]
+            out.speed[idx], out.accel[idx], out.station[idx] = m.speed[sl], m.accel[sl], m.station[sl]
+    return outs

@@ -14,7 +14,7 @@ import numpy as np
 from ..frame import STATIC, ObjectStates
 from ..sensors.returns import ReflectingPlane
 from .meshes import PartMesh
-from .motion import Trajectory, states_at
+from .motion import Trajectory, states_at_times
 
 
 @dataclass
@@ -64,8 +64,12 @@ class Scenario:
 
     def actor_states(self, t: float):
         """Poses (A, 4, 4), velocities (A, 3), angular velocities (A, 3), speeds and stations."""
-        m = states_at([a.trajectory for a in self.actors], t)
-        return m.T_world_body, m.velocity, m.angular_velocity, m.speed, m.station
+        return self.actor_states_at([t])[0]
+
+    def actor_states_at(self, times) -> list[tuple]:
+        """:meth:`actor_states` at several times (one batched evaluation), one tuple per time."""
+        return [(m.T_world_body, m.velocity, m.angular_velocity, m.speed, m.station)
+                for m in states_at_times([a.trajectory for a in self.actors], times)]
 
     def micro_motion(self, speed: np.ndarray, station: np.ndarray):
         """What micro-Doppler needs, per actor, from its speed and distance travelled:

@@ -498,13 +498,13 @@ class RadarModel:
         P_all = cells.xyz[src]
         v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
         # planes in the radar frame, stacked: (L, 3) normals etc.
-        n = np.stack([np.asarray(pl.normal, dtype=np.float64) for pl in planes]) @ R.T
+        n_w, p0_w, ctr_w, along_w, half = self._plane_stack(planes)
+        n = n_w @ R.T
         n /= np.linalg.norm(n, axis=1, keepdims=True)
-        p0 = np.stack([np.asarray(pl.point, dtype=np.float64) for pl in planes]) @ R.T + t
-        ctr = np.stack([np.asarray(pl.center, dtype=np.float64) for pl in planes]) @ R.T + t
-        along = np.stack([np.asarray(pl.along, dtype=np.float64) for pl in planes]) @ R.T
+        p0 = p0_w @ R.T + t
+        ctr = ctr_w @ R.T + t
+        along = along_w @ R.T
         up = np.cross(n, along)
-        half = np.stack([np.asarray(pl.half_extent, dtype=np.float64) for pl in planes])
         s0 = -np.einsum("lk,lk->l", p0, n)  # signed distance of the radar from each plane
         S = P_all @ n.T + s0  # (C', L) signed distance of each cell from each plane
         # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
@@ -545,6 +545,21 @@ class RadarModel:
                       true_xyz=img.copy(), body_xyz=np.full((k, 3), np.nan), true_v=v_true,
                       object_index=np.full(k, -1, np.int64), n_returns=cells.n_returns[rows],
                       v_point=None, v_sensor=cells.v_sensor)
+
+    def _plane_stack(self, planes: list[ReflectingPlane]):
+        """World-frame (L, 3) normals, points, centres, along vectors and (L, 2) half extents.
+
+        Stacked once per planes list: a scenario's planes are the same every scan, and stacking
+        tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the key holds
+        the planes, so an id cannot be reused); planes edited in place are not noticed.
+        """
+        key = tuple(planes)
+        cached = getattr(self, "_plane_cache", None)
+        if cached is None or len(cached[0]) != len(key) or any(a is not b for a, b in zip(cached[0], key)):
+            stack = [np.stack([np.asarray(getattr(pl, name), dtype=np.float64) for pl in planes])
+                     for name in ("normal", "point", "center", "along", "half_extent")]
+            self._plane_cache = cached = (key, stack)
+        return cached[1]
 
     def _draw(self, cells: _Cells, rng: np.random.Generator) -> RadarDetections:
         """Detection draw, measured power, measurement noise and aliasing of the candidate cells."""
