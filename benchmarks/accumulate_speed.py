@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 from accumulate.accumulator import Accumulator, ego_motions  # noqa: E402
 from accumulate.dynamic import CORRECTORS  # noqa: E402
 from radsim.simulator import Simulator  # noqa: E402
+from machine import cpu_model, load_average  # noqa: E402  (benchmarks/machine.py)
 
 
 def cut(frame, n):
@@ -36,17 +37,8 @@ def cut(frame, n):
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, "
-            f"load average {load:.1f} at start")
+    return (f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, "
+            f"load average {load_average():.1f} at start")
 
 
 def main(argv=None) -> int:

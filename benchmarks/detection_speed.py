@@ -24,6 +24,7 @@ from accumulate.detection.data import augment, collate
 from accumulate.detection.model import count_parameters
 from accumulate.detection.synthetic import make_frame
 from accumulate.detection.train import Detector
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 
 
 def samples(n: int, seed: int = 0) -> list[dict]:
@@ -70,15 +71,7 @@ def bench(name: str, threads: int, repeats: int, data: list[dict]) -> dict:
 
 
 def machine() -> str:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} logical CPUs, torch {torch.__version__}, Python {platform.python_version()}"
+    return f"{cpu_model()}, {os.cpu_count()} logical CPUs, torch {torch.__version__}, Python {platform.python_version()}"
 
 
 def main(argv=None) -> int:

@@ -19,6 +19,7 @@ import small_gicp
 
 from accumulate.ego import ESTIMATORS, make_estimator
 from radsim.simulator import Simulator
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -84,7 +85,7 @@ def main() -> int:
             vrr.append(1e3 * (time.perf_counter() - t0))
     vrr_ms = float(np.median(vrr))
 
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    machine = f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     lines = ["# Ego-motion estimator speed (`urban`, VoD-like radar, default lidar)", "",
              f"`python benchmarks/ego_speed.py --frames {args.frames} --runs {args.runs}`; machine: {machine}; "
              f"radar {np.mean([len(x.radar) for x in obs]):.0f} points/scan, lidar "

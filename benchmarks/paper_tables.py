@@ -38,6 +38,9 @@ from accumulate.ego import NEEDS_LIDAR
 from accumulate.ego.score import BASELINE, markdown_table, score_methods, write_csv
 from accumulate.scoring import score_accumulation
 from radsim.frame import Frame
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # sibling helpers also when loaded by path
+from machine import cpu_model, load_average  # noqa: E402
 from radsim.simulator import Simulator
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -232,14 +235,8 @@ def table3(seqs, config) -> list[dict]:
 # report
 # --------------------------------------------------------------------------------------------
 def machine() -> dict:
-    cpu = platform.processor() or "unknown"
-    try:
-        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return {"nproc": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-            "cpu": cpu, "python": platform.python_version(), "load_1min_at_start": load}
+            "cpu": cpu_model(), "python": platform.python_version(), "load_1min_at_start": load_average()}
 
 
 def findings(t1, t2, t3, config) -> list[str]:

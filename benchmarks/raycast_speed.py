@@ -22,6 +22,7 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 from radsim.raycast import TriangleScene, make_caster  # noqa: E402
 from radsim.raycast.analytic import box_mesh, cylinder_mesh, rectangle_mesh  # noqa: E402
+from machine import cpu_model, load_average  # noqa: E402  (benchmarks/machine.py)
 
 
 def _merge(parts):
@@ -203,16 +204,8 @@ def cross_check(scene, poses, t: float = 2.0) -> str:
 
 
 def machine() -> str:
-    model = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = ", 1-min load average at start %.1f (other jobs on the machine inflate every figure)" % os.getloadavg()[0]
-    return f"{os.cpu_count()} cores (nproc), {model}, Python {platform.python_version()}, {platform.system()}{load}"
+    load = ", 1-min load average at start %.1f (other jobs on the machine inflate every figure)" % load_average()
+    return f"{os.cpu_count()} cores (nproc), {cpu_model()}, Python {platform.python_version()}, {platform.system()}{load}"
 
 
 def main(argv=None):

@@ -18,6 +18,7 @@ import numpy as np
 
 from radsim import Simulator
 from radsim.sensing import radar_returns
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 
 
 def _median_ms(fn, calls):
@@ -27,16 +28,6 @@ def _median_ms(fn, calls):
         fn(arg)
         times.append(time.perf_counter() - t0)
     return 1000.0 * float(np.median(times))
-
-
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main(argv=None) -> int:
@@ -97,7 +88,7 @@ def main(argv=None) -> int:
     lines = [
         "# Simulator speed (`benchmarks/sim_speed.py`)",
         "",
-        f"Machine: {os.cpu_count()} cores, {_cpu()}, Python {platform.python_version()}. "
+        f"Machine: {os.cpu_count()} cores, {cpu_model()}, Python {platform.python_version()}. "
         f"Scenario `urban` seed 0 ({len(sim.scenario.actors)} actors, {len(sim.scenario.static_faces)} static "
         f"triangles); median over {args.frames} frames, median of {args.repeats} runs.",
         "",
