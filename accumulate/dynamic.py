@@ -40,6 +40,7 @@ import numpy as np
 from radsim.frame import Labels
 from radsim.geometry import inv_T
 
+from .ego.base import retime_factor
 from .registry import build
 
 
@@ -210,17 +211,10 @@ class BoxCorrector(Corrector):
         else:
             T_i_ref_tick = inv_T(scan.T_ref)
         D[match] = r["B"][order[pos[match]]] @ s["B_inv"][match] @ T_i_ref_tick
-        factor = self._retime_factor(scan.obs, ref.obs) if self.retime else None
+        factor = retime_factor(scan.obs, ref.obs) if self.retime else None
         if factor is not None:  # the same constant twist for the capture interval, all boxes at once
             D[match] = scale_motions(D[match], factor)
         return D
-
-    @staticmethod
-    def _retime_factor(a, b) -> float | None:
-        if a.radar_timestamp is None or b.radar_timestamp is None:
-            return None
-        d_tick, d_radar = b.timestamp - a.timestamp, b.radar_timestamp - a.radar_timestamp
-        return d_radar / d_tick if d_tick > 0 and d_radar > 0 else None
 
     def correct(self, xyz, scan, ref):
         if not (scan.state["assign"] >= 0).any():
