@@ -45,7 +45,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..frame import FALSE_ALARM, GHOST, STATIC
-from ..geometry import inv_T
+from ..geometry import inv_T, xyz_from_spherical
 from .radar_config import PRESETS, MaterialRCS, RadarConfig, default_materials, radar_preset  # noqa: F401
 from .returns import Material, RadarReturns, ReflectingPlane
 
@@ -418,6 +418,7 @@ class RadarModel:
         n_c = len(cstart)
         C = np.stack([np.bincount(cell_of_group, weights=G[:, k], minlength=n_c) for k in range(G.shape[1])],
                      axis=1)  # (n_c, ncols): cell sums
+        cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)
         gw = G[:, 0]
         cmax = np.maximum.reduceat(gw, cstart)
         cand = np.flatnonzero(gw >= cmax[cell_of_group])
@@ -432,10 +433,7 @@ class RadarModel:
             r0 = rep[dom]
             rd = (bins[0][r0] - bins[0].min()) * (int(bins[3].max() - bins[3].min()) + 1) + (bins[3][r0] - bins[3].min())
             keep = _top_k_per_group(rd, C[:, 0], c.max_angles_per_rd_cell, 10.0 ** (-c.angle_sidelobe_db / 10.0))
-            C, dom = C[keep], dom[keep]
-            cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)[keep]
-        else:
-            cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)
+            C, dom, cell_count = C[keep], dom[keep], cell_count[keep]
         cw = C[:, 0]
         dw = gw[dom]
         cxyz = C[:, 1:4] / cw[:, None]
@@ -597,8 +595,7 @@ class RadarModel:
             el = el + s_e * noise[:, 2]
             v = v + s_v * noise[:, 3]
             rg = np.abs(rg)
-            ce = np.cos(el)
-            xyz = np.stack([rg * ce * np.cos(az), rg * ce * np.sin(az), rg * np.sin(el)], axis=1)
+            xyz = xyz_from_spherical(rg, az, el)
             if c.has_aliasing:
                 v = _alias(v, c.v_max_mps)
         g = self.antenna_gain(az, el)
@@ -622,8 +619,7 @@ class RadarModel:
         v = (2.0 * u[:, 3] - 1.0) * c.v_max_mps
         power = self.threshold + rng.standard_exponential(k)  # exponential noise power given > threshold
         snr_db = 10.0 * np.log10(power - 1.0)
-        ce = np.cos(el)
-        xyz = np.stack([rg * ce * np.cos(az), rg * ce * np.sin(az), rg * np.sin(el)], axis=1)
+        xyz = xyz_from_spherical(rg, az, el)
         rcs = snr_db - self.loop_gain_db + 40.0 * np.log10(rg) - 10.0 * np.log10(self.antenna_gain(az, el))
         nan3 = np.full((k, 3), np.nan)
         return RadarDetections(xyz=xyz, rcs_dbsm=rcs, v_r=v, instance=np.full(k, FALSE_ALARM, np.int64),
