@@ -6,15 +6,11 @@
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .returns import Material
-
-_DEG = math.pi / 180.0
-
 
 # ---------------------------------------------------------------------------------------------
 # Configuration
