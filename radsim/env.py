@@ -334,15 +334,15 @@ class RadarEgoMotionEnv(gymnasium.Env):
     def _pad(self, cloud: np.ndarray, n_max: int):
         n = len(cloud)
         if self.observation_mode == "sequence":
-            return np.array(cloud, dtype=np.float32, copy=True).reshape(n, cloud.shape[1]), n, 0
+            return np.array(cloud, dtype=np.float32, copy=True).reshape(n, cloud.shape[1]), n
         out = np.zeros((n_max, cloud.shape[1]), np.float32)
         k = min(n, n_max)
         out[:k] = cloud[:k]
-        return out, k, n - k
+        return out, k
 
     def _observation(self, frame: Frame) -> dict:
         o = frame.observation
-        radar, n, _ = self._pad(o.radar, self.max_points)
+        radar, n = self._pad(o.radar, self.max_points)
         obs = {
             "radar": radar,
             "num_points": np.array(n, dtype=np.int64),
@@ -351,7 +351,7 @@ class RadarEgoMotionEnv(gymnasium.Env):
             "timestamp": np.array(o.timestamp, dtype=np.float64),
         }
         if self.lidar:
-            lidar, m, _ = self._pad(o.lidar, self.max_lidar_points)
+            lidar, m = self._pad(o.lidar, self.max_lidar_points)
             obs.update(lidar=lidar, num_lidar_points=np.array(m, dtype=np.int64),
                        T_camera_lidar=np.array(o.calib.T_camera_lidar, dtype=np.float64, copy=True))
         return obs
