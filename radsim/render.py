@@ -170,8 +170,9 @@ def bev_image(radar_xyz=None, v_r=None, lidar_xyz=None, boxes=None, ego=True, *,
             e = np.asarray(ego, dtype=np.float64).reshape(-1)
             if e.shape != (5,):
                 raise ValueError(f"ego must be True, False or [x, y, length, width, yaw], got {ego!r}")
-            cv.fill_polygon(box_corners_xy(e[:2], e[2], e[3], e[4])[0], (70, 70, 80))
-            cv.polyline(box_corners_xy(e[:2], e[2], e[3], e[4])[0], EGO_COLOR)
+            footprint = box_corners_xy(e[:2], e[2], e[3], e[4])[0]
+            cv.fill_polygon(footprint, (70, 70, 80))
+            cv.polyline(footprint, EGO_COLOR)
         tri = np.array([[1.6, 0.0], [-0.6, 0.9], [-0.6, -0.9]])
         cv.fill_polygon(tri, EGO_COLOR)
     arr, classes = _as_boxes(boxes, box_classes)
