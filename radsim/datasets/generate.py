@@ -42,11 +42,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import apply_T
 from . import vod_files as vf
 from .truth_io import TRUTH_VERSION, save_truth
+from .vod import SPLITS
 
 STACKS = (3, 5)
-SPLITS = ("train", "val", "test")
 DEFAULT_SPLIT = (0.6, 0.15, 0.25)  # roughly VoD's 5139 / 1296 / 2247 frames
 
 
@@ -207,7 +208,7 @@ def stack_radar(out: Path, first: int, number: int, n: int) -> np.ndarray:
         T_cr_i, _ = vf.read_calib(rad / "calib" / f"{frame_id(i)}.txt")
         T = T_rj_odom @ vf.read_pose(pose / f"{frame_id(i)}.json").T_odom_camera @ T_cr_i
         moved = scan.astype(np.float64)
-        moved[:, :3] = moved[:, :3] @ T[:3, :3].T + T[:3, 3]
+        moved[:, :3] = apply_T(T, moved[:, :3])
         moved[:, 6] = i - number
         parts.append(moved.astype(np.float32))
     return np.concatenate(parts, axis=0)
