@@ -10,8 +10,8 @@ them. Each one has
 * ``mesh() -> (vertices, faces)``: a triangle mesh of it, faces wound outward.
 
 :func:`cast_primitives` returns the nearest hit over a list of primitives.
-:func:`box_mesh`, :func:`cylinder_mesh` and :func:`rectangle_mesh` build meshes directly (the
-scene builder may reuse them). A cylinder mesh is an inscribed prism with ``segments`` sides; its
+:func:`box_mesh`, :func:`cylinder_mesh` and :func:`rectangle_mesh` build meshes directly (for
+test scenes; the simulator's part-tagged meshes are :mod:`radsim.scenario.meshes`). A cylinder mesh is an inscribed prism with ``segments`` sides; its
 chord error (largest gap between the facets and the true circle) is
 ``radius * (1 - cos(pi / segments))``, see :func:`cylinder_chord_error`.
 """
