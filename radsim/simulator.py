@@ -29,7 +29,7 @@ from dataclasses import asdict, is_dataclass
 import numpy as np
 
 from .frame import Frame, Observation, Truth
-from .geometry import inv_T
+from .geometry import point_velocity
 from .scenario import PRESETS, Scenario, make_scenario
 from .sensing import RadarRays, SceneSensor, radar_returns
 from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
@@ -152,19 +152,17 @@ class Simulator:
         if int(j) != j or not 0 <= j < self.n_frames:
             raise IndexError(f"frame index {j!r} out of range 0..{self.n_frames - 1}")
         j = int(j)
-        self.sensor.prefetch_actor_states([self.clock.capture_time(self.clock.radar_scan(j)),
-                                           self.clock.lidar_time(j)])
+        self.sensor.prefetch_actor_states([self.clock.radar_capture_time(j), self.clock.lidar_time(j)])
         radar, rtruth = self.radar_scan(j)
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
-        rig = self.rig
+        calib = self.rig.calibration
         t_pose = self.clock.pose_time(j)
-        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], rig.T_ego_camera)
+        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self.rig.T_ego_camera)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
-        labels = make_labels(objects_l, T_world_lidar, inv_T(rig.T_camera_lidar) @ rig.T_camera_radar,
-                             rig.T_camera_lidar, self.label_config,
-                             sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j))
-        obs = Observation(self.sequence, j, self.clock.delivery_time(j), radar, lidar, labels, rig.calibration,
+        labels = make_labels(objects_l, T_world_lidar, calib.T_lidar_radar, calib.T_camera_lidar,
+                             self.label_config, sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j))
+        obs = Observation(self.sequence, j, self.clock.delivery_time(j), radar, lidar, labels, calib,
                           poses, self.clock.radar_timestamp(j))
         truth = Truth(lidar_time=t_lidar, T_world_lidar=T_world_lidar,
                       lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64),
@@ -179,8 +177,8 @@ class Simulator:
         ego = self._ego(t)
         T_world_ego = ego.T_world_body[0]
         T_world_radar = T_world_ego @ rig.T_ego_radar
-        lever = T_world_radar[:3, 3] - T_world_ego[:3, 3]
-        v_radar_world = ego.velocity[0] + np.cross(ego.angular_velocity[0], lever)
+        v_radar_world = point_velocity(ego.velocity[0], ego.angular_velocity[0], T_world_ego[:3, 3],
+                                       T_world_radar[:3, 3])  # omega x lever arm
         R = T_world_radar[:3, :3]
         v_radar = R.T @ v_radar_world
         w_radar = R.T @ ego.angular_velocity[0]
