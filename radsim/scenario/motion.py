@@ -305,20 +305,19 @@ def states_at_times(trajectories: list[Trajectory], times) -> list[MotionState]:
                         np.zeros(n)) for _ in range(n_t)]
     if n == 0:
         return outs
-    rows = np.zeros((6, n, n_t))  # s, sdot, sddot, travelled, backwards, route group
+    rows = np.zeros((5, n, n_t))  # s, sdot, sddot, travelled, backwards
     lat = np.zeros((3, n, n_t))
+    groups: dict[int, list[int]] = {}  # movers by route
     for i, tr in enumerate(trajectories):  # per mover (tens), work over the few times only
         s, sdot, sddot, trav = tr._station(tt)
         rows[:4, i] = s, sdot, sddot, trav
         rows[4, i] = tr.direction < 0
         lat[:, i] = tr.lateral.evaluate(s)
-    groups: dict[int, list[int]] = {}
-    for i, tr in enumerate(trajectories):
         groups.setdefault(id(tr.route), []).append(i)
     for idx in groups.values():
         idx = np.array(idx)
         # rows of this group mover-major, time-minor: row r is mover idx[r // n_t] at time r % n_t
-        g_rows, g_lat = rows[:, idx].reshape(6, -1), lat[:, idx].reshape(3, -1)
+        g_rows, g_lat = rows[:, idx].reshape(5, -1), lat[:, idx].reshape(3, -1)
         m = _kinematics(trajectories[idx[0]].route, g_rows[0], g_rows[1], g_rows[2], g_rows[3], g_lat,
                         g_rows[4] > 0)
         for k, out in enumerate(outs):
