@@ -33,7 +33,7 @@ class LabelConfig:
 
 def box_corners(size: np.ndarray) -> np.ndarray:
     """(K, 8, 3) corners of boxes in their object frame (origin at the bottom centre)."""
-    l, w, h = (size[:, i, None] / 1.0 for i in range(3))
+    l, w, h = (size[:, i, None] for i in range(3))
     sx = np.array([1, 1, -1, -1, 1, 1, -1, -1]) * 0.5
     sy = np.array([1, -1, -1, 1, 1, -1, -1, 1]) * 0.5
     sz = np.array([0, 0, 0, 0, 1, 1, 1, 1], dtype=np.float64)
