@@ -88,9 +88,12 @@ def test_vr_sign_and_lever_arm_in_a_turn():
     ego = sim.scenario.ego.state(tr.radar_capture_time)
     v_origin_radar = tr.T_world_radar[:3, :3].T @ ego.velocity[0]
     assert max(rates) > 0.2
-    # the radar's own velocity differs from the rear-axle velocity by omega x lever (~3.5 m * yaw rate)
+    # the radar's own velocity differs from the rear-axle velocity by omega x lever (~3.5 m * yaw
+    # rate); the horizontal lever comes from the rig. The ego's pitch/roll rates (|omega_xy| ~ 0.015
+    # rad/s in this frame, vs a 0.87 rad/s yaw rate) add omega_xy x lever: at most |omega_xy| / yaw
+    # rate * |lever| / |lever_xy| ~ 1.7 % of the yaw term, hence rel=0.02
     lever = np.linalg.norm(tr.radar_velocity - v_origin_radar)
-    assert lever == pytest.approx(max(rates) * np.hypot(3.5144, 0.0607), rel=0.02)
+    assert lever == pytest.approx(max(rates) * np.linalg.norm(sim.rig.T_ego_radar[:2, 3]), rel=0.02)
 
 
 def test_static_points_map_to_the_same_world_points_across_frames(urban_ideal):

@@ -80,7 +80,9 @@ def test_jitter_reproducible_by_random_access():
     c = Clock(cfg, seed=7, sequence=4)
     nominal = np.array([a.radar_scan(j) / 13.0 for j in range(200)])
     jit = np.array(forward) - nominal
-    assert 0.0003 < np.std(jit) < 0.0007
+    # sample std of 200 normal draws (the frames' scans are distinct): within 4 standard errors
+    # (sigma / sqrt(2 n)) of 0.0005 s
+    assert abs(np.std(jit) - 0.0005) < 4 * 0.0005 / np.sqrt(400)
     assert forward != [c.radar_capture_time(j) for j in range(200)]
 
 
