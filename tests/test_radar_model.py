@@ -240,7 +240,11 @@ def test_returns_in_one_cell_merge_power_weighted():
     assert det.instance[0] == 3 and w[0] > w[1]  # the stronger object owns the detection
     np.testing.assert_allclose(det.true_xyz[0], a)
     assert det.n_returns[0] == 2
-    np.testing.assert_allclose(10 ** (det.rcs_dbsm[0] / 10), m.ray_rcs(ret).sum(), rtol=1e-3)
+    # measured RCS = radar equation inverted at the merged position: sum(sigma_i / R_i^4) * R_cell^4
+    # (exact up to rounding; within ~4 dR / R = 4e-3 of the plain RCS sum here)
+    rcs = m.ray_rcs(ret)
+    expected = (rcs / np.linalg.norm(ret.xyz, axis=1) ** 4).sum() * np.linalg.norm(det.xyz[0]) ** 4
+    np.testing.assert_allclose(10 ** (det.rcs_dbsm[0] / 10), expected, rtol=1e-12)
     # a different Doppler separates them
     ret2 = make_returns(np.stack([a, b]), v_r=[0.0, 1.0], instance=[3, 7], object_index=[0, 1])
     assert len(m.detect(ret2, np.random.default_rng(0))) == 2
