@@ -26,7 +26,8 @@ from .accumulation_metrics import PointErrors, point_errors, summarize
 from .accumulator import Accumulator
 from .dynamic import CORRECTORS
 from .ego import ESTIMATORS
-from .ego.score import BASELINE, available_methods, markdown_table, run_method, write_csv
+from .ego.score import (BASELINE, add_source_arguments, available_methods, describe_source, markdown_table,
+                         run_method, simulate, write_csv)
 
 COLUMNS = ("ego", "dyn", "scans", "frames", "static_points", "dynamic_points", "static_err_median_m",
            "static_err_p90_m", "dynamic_err_median_m", "dynamic_err_p90_m", "dynamic_err_mean_m",
@@ -122,26 +123,14 @@ def load_sequences(args) -> list[list]:
 
         ds = VodDataset(args.data, lidar=args.lidar)
         return [[ds[i] for i in clip.indices[: args.frames]] for clip in ds.sequences()]
-    from radsim.simulator import Simulator
-
-    seqs = []
-    for k in range(args.sequences):
-        sim = Simulator(scenario=args.scenario, seed=args.seed, sequence=k, frames=args.frames, lidar=args.lidar,
-                        radar=args.radar, timing={"expose_radar_timestamp": args.expose_radar_timestamp})
-        seqs.append([sim.frame(i) for i in range(len(sim))])
-    return seqs
+    return [simulate(args, sequence=k, lidar=args.lidar) for k in range(args.sequences)]
 
 
 def add_arguments(parser) -> None:
-    src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--data", help="a VoD-layout tree with truth (written by radsim generate)")
-    src.add_argument("--scenario", help="simulate this scenario (urban, straight, intersection)")
-    parser.add_argument("--frames", type=int, default=None, help="frames per sequence (simulation) or first N per clip")
-    parser.add_argument("--seed", type=int, default=0)
+    add_source_arguments(parser, "a VoD-layout tree with truth (written by radsim generate)",
+                         "frames per sequence (simulation) or first N per clip")
     parser.add_argument("--sequences", type=int, default=1, help="simulated sequences (seed fixed, sequence 0..K-1)")
-    parser.add_argument("--radar", default="vod", help="radar model for simulation: vod or ideal")
     parser.add_argument("--lidar", action="store_true", help="simulate/read the lidar (needed by em-g-lidar, em-mg-lidar)")
-    parser.add_argument("--expose-radar-timestamp", action="store_true", help="simulation: give methods the capture stamps")
     parser.add_argument("--ego", nargs="+", default=["all"], help="'all' or ego-motion estimator names")
     parser.add_argument("--dyn", nargs="+", default=["all"], help=f"'all' or names from: {', '.join(CORRECTORS)}")
     parser.add_argument("--scans", nargs="+", type=int, default=[5], help="horizon(s) N")
@@ -163,6 +152,6 @@ def run(args) -> int:
         print(f"radsim score-accumulation: {e}", file=sys.stderr)
         return 2
     n = sum(len(s) for s in seqs)
-    source = args.data or f"scenario {args.scenario}, seed {args.seed}, radar {args.radar}"
-    print(write_results(args.out, rows, f"Accumulation scores: {source}, {n} frames in {len(seqs)} sequences"))
+    title = f"Accumulation scores: {describe_source(args)}, {n} frames in {len(seqs)} sequences"
+    print(write_results(args.out, rows, title))
     return 0

@@ -107,6 +107,31 @@ def write_csv(path: Path, rows, columns) -> None:
         w.writerows(rows)
 
 
+def add_source_arguments(parser, data_help: str, frames_help: str) -> None:
+    """The options ``score-ego`` and ``score-accumulation`` share: a data tree or a simulation."""
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", help=data_help)
+    src.add_argument("--scenario", help="simulated scenario (urban, straight, intersection)")
+    parser.add_argument("--frames", type=int, default=None, help=frames_help)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--radar", default="vod", help="radar model for simulation: vod or ideal")
+    parser.add_argument("--expose-radar-timestamp", action="store_true",
+                        help="simulation: give methods the radar's own capture stamps")
+
+
+def simulate(args, sequence: int = 0, lidar: bool = True) -> list:
+    """The frames of one simulated sequence, as :func:`add_source_arguments`'s options ask."""
+    from radsim.simulator import Simulator
+
+    sim = Simulator(scenario=args.scenario, seed=args.seed, sequence=sequence, frames=args.frames, lidar=lidar,
+                    radar=args.radar, timing={"expose_radar_timestamp": bool(args.expose_radar_timestamp)})
+    return [sim.frame(i) for i in range(len(sim))]
+
+
+def describe_source(args) -> str:
+    return args.data or f"scenario {args.scenario}, seed {args.seed}, radar {args.radar}"
+
+
 def load_frames(args) -> list:
     if args.data:
         from radsim.datasets.vod import VodDataset
@@ -114,22 +139,12 @@ def load_frames(args) -> list:
         ds = VodDataset(args.data)
         frames = [ds[i] for i in range(len(ds))]
         return frames[: args.frames] if args.frames else frames
-    from radsim.simulator import Simulator
-
-    sim = Simulator(scenario=args.scenario, seed=args.seed, frames=args.frames, radar=args.radar,
-                    timing={"expose_radar_timestamp": bool(args.expose_radar_timestamp)})
-    return [sim.frame(i) for i in range(len(sim))]
+    return simulate(args)
 
 
 def add_arguments(parser) -> None:
-    src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--data", help="a VoD-layout directory (real data: sCD only)")
-    src.add_argument("--scenario", help="simulated scenario (urban, straight, intersection)")
-    parser.add_argument("--frames", type=int, default=None, help="number of frames (simulation) or first N (data)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--radar", default="vod", help="radar model for simulation: vod or ideal")
-    parser.add_argument("--expose-radar-timestamp", action="store_true",
-                        help="simulation: give methods the radar's own capture stamps")
+    add_source_arguments(parser, "a VoD-layout directory (real data: sCD only)",
+                         "number of frames (simulation) or first N (data)")
     parser.add_argument("--methods", nargs="+", default=["all"],
                         help=f"'all' or names from: {', '.join(ESTIMATORS)}")
     parser.add_argument("--no-scd", action="store_true", help="skip the lidar Chamfer distance")
@@ -151,8 +166,8 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "ego_results.csv", summary, SUMMARY_COLUMNS)
     write_csv(out / "ego_frames.csv", per_frame, FRAME_COLUMNS)
-    source = args.data or f"scenario {args.scenario}, seed {args.seed}, radar {args.radar}"
     table = markdown_table(summary)
-    (out / "ego_results.md").write_text(f"# Ego-motion scores: {source}, {len(frames)} frames\n\n{table}\n")
+    title = f"Ego-motion scores: {describe_source(args)}, {len(frames)} frames"
+    (out / "ego_results.md").write_text(f"# {title}\n\n{table}\n")
     print(table)
     return 0
