@@ -116,7 +116,7 @@ def test_dyn_gt_label_time_offset_residual_and_retiming():
     stamped = _frames("straight", 8, level=True, timing={"expose_radar_timestamp": True})
     clouds, err = _errors(stamped, "em-oracle", "dyn-gt")
     inbox = _in_box_both(clouds, stamped) & err.dynamic
-    assert np.max(err.motion[inbox]) <= 2e-3
+    assert np.max(err.motion[inbox]) <= 1e-6  # exact up to float64 rounding (~1e-13 seen), as the oracle tests
 
 
 # ----------------------------------------------------------------------------- horizons
