@@ -31,7 +31,7 @@ import torch
 
 from accumulate.detection.config import get_config
 from accumulate.detection.data import DetectionDataset
-from accumulate.detection.evaluate import CLASSES, EvalBoxes, evaluate
+from accumulate.detection.evaluate import CLASSES, EvalBoxes, evaluate, without_curves
 from accumulate.detection.io import detections_to_kitti, write_predictions
 from accumulate.detection.train import Detector, train
 from radsim.datasets.vod_files import read_labels
@@ -41,23 +41,12 @@ METRICS = ("3d", "bev")
 PROTOCOLS = ("vod", "paper")
 
 
-def _slim(res: dict) -> dict:
-    """An evaluation result without the precision / recall arrays."""
-    out = json.loads(json.dumps(res))
-    for area in out["areas"].values():
-        for per_metric in area.values():
-            for v in per_metric.values():
-                v.pop("precision", None)
-                v.pop("recall", None)
-    return out
-
-
 def reevaluate(root, radar, cfg, work: Path, eval_split, res: dict) -> dict:
     """Evaluate a finished run's prediction files again (after a change to the evaluation)."""
     ds_eval = DetectionDataset(root, cfg, radar=radar, split=eval_split)
     gt = [EvalBoxes.from_kitti(read_labels(ds_eval.label_dir / f"{fid}.txt")) for fid in ds_eval.frame_ids]
     dt = [EvalBoxes.from_kitti(read_labels(work / "pred" / f"{fid}.txt")) for fid in ds_eval.frame_ids]
-    res.update({p: _slim(evaluate(gt, dt, p)) for p in PROTOCOLS})
+    res.update({p: without_curves(evaluate(gt, dt, p)) for p in PROTOCOLS})
     (work / "result.json").write_text(json.dumps(res, default=float, indent=1))
     return res
 
@@ -82,7 +71,7 @@ def run_one(root, radar, cfg, epochs, seed, work: Path, train_split, eval_split,
         dt.append(EvalBoxes.from_kitti(k))
         gt.append(EvalBoxes.from_kitti(read_labels(ds_eval.label_dir / f"{s['frame_id']}.txt")))
     t_pred = time.time() - t1
-    out = {p: _slim(evaluate(gt, dt, p)) for p in PROTOCOLS}
+    out = {p: without_curves(evaluate(gt, dt, p)) for p in PROTOCOLS}
     out["timing"] = {"train_s": t_train, "predict_s": t_pred, "train_frames": len(ds_train),
                      "eval_frames": len(ds_eval), "epochs": epochs,
                      "steps": epochs * int(np.ceil(len(ds_train) / cfg.batch_size))}
@@ -96,7 +85,7 @@ def ceiling(root, radar, cfg, eval_split) -> dict:
     """The evaluation with the eval split's ground truth as predictions (score 1)."""
     ds = DetectionDataset(root, cfg, radar=radar, split=eval_split)
     gt = [EvalBoxes.from_kitti(read_labels(ds.label_dir / f"{fid}.txt")) for fid in ds.frame_ids]
-    return {p: _slim(evaluate(gt, gt, p)) for p in PROTOCOLS}
+    return {p: without_curves(evaluate(gt, gt, p)) for p in PROTOCOLS}
 
 
 def _cell(v) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .evaluate import PROTOCOLS, evaluate, format_table
+from .evaluate import PROTOCOLS, evaluate, format_table, without_curves
 from .io import load_pairs
 
 
@@ -32,12 +32,6 @@ def run(args) -> int:
         how = "skipped (as the devkit)" if args.missing == "skip" else "counted as empty"
         print(f"note: {len(info['gt_frames_without_predictions'])} GT frames have no prediction file: {how}")
     path = Path(args.json) if args.json else Path(args.pred).resolve().parent / f"eval_{args.protocol}.json"
-    slim = json.loads(json.dumps(res))
-    for area in slim["areas"].values():
-        for per_metric in area.values():
-            for v in per_metric.values():
-                v.pop("precision", None)
-                v.pop("recall", None)
-    path.write_text(json.dumps(slim, indent=1))
+    path.write_text(json.dumps(without_curves(res), indent=1))
     print(f"wrote {path}")
     return 0

@@ -37,6 +37,7 @@ affects 2D image-box AP, which is not computed).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,6 +278,17 @@ def evaluate(gt: list[EvalBoxes], dt: list[EvalBoxes], protocol: str = "vod",
         for m in metrics:
             res_area[m]["mean"] = {k: float(np.mean([res_area[m][c][k] for c in classes]))
                                    for k in ("ap11", "ap40")}
+    return out
+
+
+def without_curves(result: dict) -> dict:
+    """A deep copy of an :func:`evaluate` result without its precision / recall arrays (for JSON)."""
+    out = json.loads(json.dumps(result))
+    for by_metric in out["areas"].values():
+        for per_class in by_metric.values():
+            for ap in per_class.values():
+                ap.pop("precision", None)
+                ap.pop("recall", None)
     return out
 
 
