@@ -72,4 +72,11 @@ def test_examples_run(script, args, tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit) as e:
         runpy.run_path(str(ROOT / "examples" / script), run_name="__main__")
     assert e.value.code == 0
-    assert "wrote" in capsys.readouterr().out or (tmp_path / "o" / "scores").is_dir()
+    out = tmp_path / "o"
+    if script == "score_dataset.py":  # a scored table, one row per (ego, dyn, scans), with the oracle exact
+        rows = list(csv.DictReader(open(out / "scores" / "accumulation_results.csv")))
+        oracle = [r for r in rows if r["ego"] == "em-oracle" and r["dyn"] == "dyn-oracle"]
+        assert oracle and float(oracle[0]["static_err_median_m"]) < 1e-6
+    else:  # an accumulated tree with one cloud per source frame
+        clouds = sorted((out / "radar_5frames" / "training" / "velodyne").glob("*.bin"))
+        assert len(clouds) == 3 and "wrote" in capsys.readouterr().out
