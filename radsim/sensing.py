@@ -57,18 +57,24 @@ class SceneSensor:
             self._wheel_centers[i, :len(a.mesh.wheel_centers)] = a.mesh.wheel_centers
         self._T_object_world = inv_T(sc.objects.T_world_object)  # static objects never move
         self._instance = sc.instance_of_object
-        self._states: dict[float, tuple] = {}  # actor states of the latest time(s) asked for
+        self._states: dict[float, tuple] = {}  # prefetched actor states by time
+        self._extra: dict[float, tuple] = {}  # the latest state evaluated outside them
         self._caster_time = None
 
     def actor_state(self, t: float):
-        """Actor states at ``t`` (cached: the lidar, radar and labels of one frame reuse them)."""
-        if t not in self._states:
-            self._states = {t: self.scenario.actor_states(t)}
-        return self._states[t]
+        """Actor states at ``t``: a lookup for prefetched times, else evaluated (and kept as the
+        one extra entry: the lidar, radar and labels of one frame ask for the same instants)."""
+        state = self._states.get(t)
+        if state is None:
+            if t not in self._extra:
+                self._extra = {t: self.scenario.actor_states(t)}
+            state = self._extra[t]
+        return state
 
     def prefetch_actor_states(self, times) -> None:
-        """Evaluate the actor states of several times in one batched call (a frame's radar and
-        lidar instants), replacing the cache; later :meth:`actor_state` calls at them are lookups."""
+        """Evaluate the actor states of several times in one batched call (the radar, lidar and
+        pose instants of a block of frames), replacing the prefetched set; later
+        :meth:`actor_state` calls at them are lookups."""
         times = list(dict.fromkeys(times))
         self._states = dict(zip(times, self.scenario.actor_states_at(times)))
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import inspect
 import math
-from functools import lru_cache
 from dataclasses import asdict, is_dataclass
 
 import numpy as np
@@ -31,15 +30,21 @@ import numpy as np
 from .frame import Frame, Observation, Truth
 from .geometry import point_velocity
 from .scenario import PRESETS, Scenario, make_scenario
+from .scenario.motion import MotionState
 from .sensing import RadarRays, SceneSensor, radar_returns
 from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
 from .sensors.lidar import LidarConfig, LidarModel
 from .sensors.odometry import Odometry, OdometryConfig
 from .sensors.rig import SensorRig
-from .sensors.timing import Clock, TimingConfig
+from .sensors.timing import Clock, NoRadarScanError, TimingConfig
 
 LIDAR_SENSOR_CODE = 1
 RADAR_SENSOR_CODE = 2
+# Frames are simulated in blocks of this many: the ego and actor states at all the radar, lidar and
+# pose instants of a block are evaluated in one vectorised call (the per-mover numpy calls cost about
+# the same for 48 instants as for one). Element-wise these are the same numbers as one instant at a
+# time, so a frame does not depend on the block it was computed in.
+STATE_BLOCK = 16
 
 
 def sensor_rng(seed: int, sequence: int, sensor: int, index: int) -> np.random.Generator:
@@ -124,8 +129,8 @@ class Simulator:
         self.label_config = _as(LabelConfig, labels, "labels")
         self.label_config.validate()
         self.sensor = SceneSensor(self.scenario, backend=raycaster)
-        # one frame asks for the ego at its radar, lidar and pose times (often the same instant)
-        self._ego = lru_cache(maxsize=8)(self.scenario.ego.state)
+        self._state_block = None  # index of the block of frames whose states are prefetched
+        self._ego_states: dict[float, MotionState] = {}
         self.config = _config_dict({
             "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
             "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
@@ -152,7 +157,7 @@ class Simulator:
         if int(j) != j or not 0 <= j < self.n_frames:
             raise IndexError(f"frame index {j!r} out of range 0..{self.n_frames - 1}")
         j = int(j)
-        self.sensor.prefetch_actor_states([self.clock.radar_capture_time(j), self.clock.lidar_time(j)])
+        self._prefetch_states(j)
         radar, rtruth = self.radar_scan(j)
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         calib = self.rig.calibration
@@ -197,6 +202,33 @@ class Simulator:
                      radar_true_xyz=det.true_xyz, radar_body_xyz=det.body_xyz, objects=objects,
                      T_world_ego=T_world_ego)
         return cols, truth
+
+    def _prefetch_states(self, j: int) -> None:
+        """Evaluate the ego and actor states of frame ``j``'s block of frames (see STATE_BLOCK)."""
+        block = j // STATE_BLOCK
+        if block == self._state_block:
+            return
+        clock = self.clock
+        times = []
+        for i in range(block * STATE_BLOCK, min((block + 1) * STATE_BLOCK, self.n_frames)):
+            try:
+                times.append(clock.radar_capture_time(i))
+            except NoRadarScanError:
+                pass  # raised again, with its message, if frame i itself is asked for
+            times += [clock.lidar_time(i), clock.pose_time(i)]
+        times = list(dict.fromkeys(times))
+        self.sensor.prefetch_actor_states(times)
+        ego = self.scenario.ego.state(np.array(times))
+        self._ego_states = {t: MotionState(ego.T_world_body[k:k + 1], ego.velocity[k:k + 1],
+                                           ego.angular_velocity[k:k + 1], ego.speed[k:k + 1],
+                                           ego.accel[k:k + 1], ego.station[k:k + 1])
+                            for k, t in enumerate(times)}
+        self._state_block = block
+
+    def _ego(self, t: float) -> MotionState:
+        """Exact ego state at ``t`` (prefetched for the instants of the current block)."""
+        state = self._ego_states.get(t)
+        return state if state is not None else self.scenario.ego.state(t)
 
     def _lidar_pose(self, j: int):
         t = self.clock.lidar_time(j)
