@@ -330,7 +330,7 @@ class RadarModel:
             return a if idx is None else a[idx]
 
         if idx is not None:
-            xyz, x, y, z, rho, rng_m = xyz[idx], x[idx], y[idx], z[idx], rho[idx], rng_m[idx]
+            x, y, z, rho, rng_m = x[idx], y[idx], z[idx], rho[idx], rng_m[idx]
         n = len(rng_m)
         instance = sel(returns.instance, np.int64)
         object_index = sel(returns.object_index, np.int64)
@@ -348,107 +348,106 @@ class RadarModel:
             g = np.abs(x) * inv_r
             w *= g * g if c.antenna_pattern_exponent == 2.0 else np.power(g, c.antenna_pattern_exponent)
 
-        v_point = v_sensor = None
+        v_point = v_sensor = None  # v_point: every return's velocity (not FoV-cut), when given
         if need_v_point:
             if radar_velocity is not None:
                 v_sensor = np.asarray(radar_velocity, dtype=np.float64).reshape(3)
             else:
-                v_sensor = self._fit_radar_velocity(xyz * inv_r[:, None], v_true, instance)
+                v_sensor = self._fit_radar_velocity(np.column_stack([x, y, z]) * inv_r[:, None], v_true, instance)
             if point_velocity is not None:
-                v_point = sel(np.asarray(point_velocity, dtype=np.float64).reshape(-1, 3))
+                v_point = np.asarray(point_velocity, dtype=np.float64).reshape(-1, 3)
 
         if n == 0:
             z3, z0, zi = np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
             return _Cells(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z3 if need_v_point else None, v_sensor)
-        body = sel(returns.body_xyz, np.float64)
         if not c.has_merging:
-            if need_v_point and v_point is None:  # velocity along the line of sight: exact for static points
+            xyz = np.column_stack([x, y, z])
+            if v_point is not None:
+                v_point = sel(v_point)
+            elif need_v_point:  # velocity along the line of sight: exact for static points
                 u = xyz * inv_r[:, None]
                 v_point = u * (v_true + u @ v_sensor)[:, None]
-            return _Cells(xyz.copy(), v_meas, self._loop_gain * w, sigma, instance, xyz.copy(), body.copy(),
-                          v_true, object_index, np.ones(n, np.int64), v_point, v_sensor)
+            return _Cells(xyz, v_meas, self._loop_gain * w, sigma, instance, xyz.copy(),
+                          sel(returns.body_xyz, np.float64).copy(), v_true, object_index, np.ones(n, np.int64),
+                          v_point, v_sensor)
 
-        # Integer cell key per return: range x sin(az) x sin(el) x Doppler bins (spans of this scan).
+        # Integer cell key per return: range x Doppler x sin(az) x sin(el) bins (spans of this
+        # scan), range and Doppler leading so that each range-Doppler pair is one run of cells.
         sin_az = y / np.maximum(rho, 1e-300)
-        bins = [np.floor(rng_m * (1.0 / c.range_res_m)).astype(np.int64),
-                np.floor(sin_az * (1.0 / self._du)).astype(np.int64),
-                np.floor(z * inv_r * (1.0 / self._dv_el)).astype(np.int64)]
         if c.has_aliasing:
             n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))
-            bins.append(np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1))
+            d_bin = np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1)
         else:
-            bins.append(np.floor(v_meas / c.v_res_mps).astype(np.int64))
-        # the object within the cell; STATIC returns share one group (world-frame body_xyz)
-        obj = np.where(instance == STATIC, -1, object_index)
-        bins.append(obj)
+            d_bin = np.floor(v_meas / c.v_res_mps).astype(np.int64)
+        bins = [np.floor(rng_m * (1.0 / c.range_res_m)).astype(np.int64), d_bin,
+                np.floor(sin_az * (1.0 / self._du)).astype(np.int64),
+                np.floor(z * inv_r * (1.0 / self._dv_el)).astype(np.int64),
+                np.where(instance == STATIC, -1, object_index)]  # the object: STATIC returns share one
         key = np.zeros(n, np.int64)
+        span = []
         for b in bins:
             lo = b.min()
-            key = key * (int(b.max() - lo) + 1) + (b - lo)
-        n_obj = int(obj.max() - obj.min()) + 1
+            span.append(int(b.max() - lo) + 1)
+            key = key * span[-1] + (b - lo)
+        n_obj, n_angle = span[4], span[2] * span[3]
+        # groups = (cell, object) runs of the sorted keys; cells = runs of groups
         order = np.argsort(key)
         sk = key[order]
-        brk = np.empty(n, bool)
-        brk[0] = True
-        np.not_equal(sk[1:], sk[:-1], out=brk[1:])
-        gstart = np.flatnonzero(brk)  # group starts in sorted order
-        n_g = len(gstart)
-
+        gstart = _run_starts(sk)
         ginv = np.empty(n, np.int64)
-        ginv[order] = np.cumsum(brk) - 1  # group of every return
-
-        # power-weighted sums per group (bincount is the fastest grouped sum in numpy)
-        def gsum(v):
-            return np.bincount(ginv, weights=v, minlength=n_g)
-
-        cols = [w, w * x, w * y, w * z, w * body[:, 0], w * body[:, 1], w * body[:, 2], w * v_meas, w * v_true]
-        if v_point is not None:
-            cols += [w * v_point[:, 0], w * v_point[:, 1], w * v_point[:, 2]]
-        cols.append(sigma)
-        G = np.stack([gsum(col) for col in cols], axis=1)  # (n_g, ncols)
-        gcount = np.diff(np.append(gstart, n))
-        rep = order[gstart]  # one member return per group (instance and object are shared)
-
+        ginv[order] = np.repeat(np.arange(len(gstart)), np.diff(np.append(gstart, n)))  # group of each return
+        gw = np.bincount(ginv, weights=w, minlength=len(gstart))  # power per group
         gcell = sk[gstart] // n_obj
-        cbrk = np.empty(n_g, bool)
-        cbrk[0] = True
-        np.not_equal(gcell[1:], gcell[:-1], out=cbrk[1:])
-        cstart = np.flatnonzero(cbrk)
-        cell_of_group = np.cumsum(cbrk) - 1
-        n_c = len(cstart)
-        C = np.stack([np.bincount(cell_of_group, weights=G[:, k], minlength=n_c) for k in range(G.shape[1])],
-                     axis=1)  # (n_c, ncols): cell sums
-        cell_count = np.bincount(cell_of_group, weights=gcount, minlength=n_c)
-        gw = G[:, 0]
-        cmax = np.maximum.reduceat(gw, cstart)
-        cand = np.flatnonzero(gw >= cmax[cell_of_group])
-        first = np.empty(len(cand), bool)
-        first[0] = True
-        np.not_equal(cell_of_group[cand[1:]], cell_of_group[cand[:-1]], out=first[1:])
-        dom = cand[first]  # strongest group of each cell
-
+        cstart = _run_starts(gcell)
+        cell_of_group = np.repeat(np.arange(len(cstart)), np.diff(np.append(cstart, len(gstart))))
+        cw = np.bincount(cell_of_group, weights=gw, minlength=len(cstart))  # power per cell
+        # the dominant (strongest) group of each cell, the first one on a tie
+        dom = _first_max_per_run(gw, cstart)
         if c.max_angles_per_rd_cell is not None:
             # Angle finding resolves only a few peaks per range-Doppler cell: keep the strongest
             # angle cells of each (range, Doppler) pair, and none masked by the strongest one's sidelobes.
-            r0 = rep[dom]
-            rd = (bins[0][r0] - bins[0].min()) * (int(bins[3].max() - bins[3].min()) + 1) + (bins[3][r0] - bins[3].min())
-            keep = _top_k_per_group(rd, C[:, 0], c.max_angles_per_rd_cell, 10.0 ** (-c.angle_sidelobe_db / 10.0))
-            C, dom, cell_count = C[keep], dom[keep], cell_count[keep]
-        cw = C[:, 0]
-        dw = gw[dom]
+            kept = np.flatnonzero(_top_k_per_group(gcell[cstart] // n_angle, cw, c.max_angles_per_rd_cell,
+                                                   10.0 ** (-c.angle_sidelobe_db / 10.0)))
+        else:
+            kept = np.arange(len(cstart))
+        # Sums over the returns of the kept cells, and over those of their dominant groups: one
+        # bincount over (row, column) bins each.
+        n_k = len(kept)
+        cell_id = np.full(len(cstart), -1)
+        cell_id[kept] = np.arange(n_k)
+        rc = cell_id[cell_of_group[ginv]]
+        in_cell = np.flatnonzero(rc >= 0)
+        group_id = np.full(len(gstart), -1)
+        group_id[dom[kept]] = np.arange(n_k)
+        rg = group_id[ginv]
+        in_dom = np.flatnonzero(rg >= 0)
+        src_cell, src_dom = (in_cell, in_dom) if idx is None else (idx[in_cell], idx[in_dom])
+        wc = w[in_cell]
+        cols = [wc, wc * x[in_cell], wc * y[in_cell], wc * z[in_cell], wc * v_meas[in_cell], sigma[in_cell],
+                np.ones(len(in_cell))]
+        if v_point is not None:
+            cols += list((wc[:, None] * v_point[src_cell]).T)
+        C = _row_sums(rc[in_cell], np.stack(cols, axis=1), n_k)
+        wd = w[in_dom]
+        body = np.asarray(returns.body_xyz, dtype=np.float64)[src_dom]
+        D = _row_sums(rg[in_dom], np.column_stack([wd, wd * x[in_dom], wd * y[in_dom], wd * z[in_dom],
+                                                  wd[:, None] * body, wd * v_true[in_dom]]), n_k)
+        cw, dw = C[:, 0], D[:, 0]
         cxyz = C[:, 1:4] / cw[:, None]
         if v_point is not None:
-            cell_v_point = C[:, 9:12] / cw[:, None]
+            cell_v_point = C[:, 7:10] / cw[:, None]
         elif need_v_point:  # the cell's velocity along its line of sight: exact for static cells
             u = cxyz / np.linalg.norm(cxyz, axis=1, keepdims=True)
-            cell_v_point = u * (C[:, 8] / cw + u @ v_sensor)[:, None]
+            cell_v_point = u * (C[:, 4] / cw + u @ v_sensor)[:, None]
         else:
             cell_v_point = None
+        # the first return of each dominant group (instance and object are shared; STATIC cells
+        # take the object of their first return), whatever order the sort left equal keys in
+        rep = np.minimum.reduceat(order, gstart)[dom[kept]]
         return _Cells(
-            xyz=cxyz, v=C[:, 7] / cw, snr=self._loop_gain * cw, rcs=C[:, -1],
-            instance=instance[rep[dom]], true_xyz=G[dom, 1:4] / dw[:, None], body_xyz=G[dom, 4:7] / dw[:, None],
-            true_v=G[dom, 8] / dw, object_index=object_index[rep[dom]],
-            n_returns=cell_count.astype(np.int64),
+            xyz=cxyz, v=C[:, 4] / cw, snr=self._loop_gain * cw, rcs=C[:, 5],
+            instance=instance[rep], true_xyz=D[:, 1:4] / dw[:, None], body_xyz=D[:, 4:7] / dw[:, None],
+            true_v=D[:, 7] / dw, object_index=object_index[rep], n_returns=C[:, 6].astype(np.int64),
             v_point=cell_v_point, v_sensor=v_sensor)
 
     @staticmethod
@@ -498,29 +497,42 @@ class RadarModel:
         # planes in the radar frame, stacked: (L, 3) normals etc.
         n_w, p0_w, ctr_w, along_w, half = self._plane_stack(planes)
         n = n_w @ R.T
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
         p0 = p0_w @ R.T + t
         ctr = ctr_w @ R.T + t
         along = along_w @ R.T
         up = np.cross(n, along)
         s0 = -np.einsum("lk,lk->l", p0, n)  # signed distance of the radar from each plane
+        live = np.abs(s0) >= dmin
+        if c.has_fov_limits:
+            # The ghost is seen in the direction of its specular point, which lies on the patch and
+            # nearer than the ghost: skip patches beyond the range limit or wholly outside one of the
+            # two half-spaces whose intersection is the azimuth FoV (max over the patch of a linear
+            # function g: g.ctr + |g.along| half_0 + |g.up| half_1).
+            on_plane = ctr - (np.einsum("lk,lk->l", ctr, n) + s0)[:, None] * n  # patch centre on its plane
+            live &= np.linalg.norm(on_plane, axis=1) - np.hypot(half[:, 0], half[:, 1]) <= c.range_max_m
+            sa, ca = math.sin(c.az_fov_deg * _DEG), math.cos(c.az_fov_deg * _DEG)
+            for g in (np.array([sa, -ca, 0.0]), np.array([sa, ca, 0.0])):
+                live &= on_plane @ g + np.abs(along @ g) * half[:, 0] + np.abs(up @ g) * half[:, 1] >= 0.0
+        if not live.any():
+            return None
+        n, ctr, along, up, half, s0 = n[live], ctr[live], along[live], up[live], half[live], s0[live]
         S = P_all @ n.T + s0  # (C', L) signed distance of each cell from each plane
         # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
         r2 = np.einsum("ik,ik->i", P_all, P_all)
-        R2g = r2[:, None] + 4.0 * s0[None, :] * S
-        ok = (S * np.sign(s0)[None, :] >= dmin) & (np.abs(s0) >= dmin)[None, :] \
-            & (strength[src][:, None] >= min_snr * R2g ** 2)
+        R2g = r2[:, None] + 4.0 * s0 * S
+        ok = (S * np.sign(s0) >= dmin) & (strength[src][:, None] >= min_snr * R2g ** 2)
+        # specular point lam * P' with lam = s0 / (s0 + sP), inside the patch; in-plane coordinates
+        # of P' are those of P (P' - P is along n)
+        lam = s0 / (s0 + S)
+        ok &= np.abs(lam * (P_all @ along.T) - np.einsum("lk,lk->l", ctr, along)) <= half[:, 0]
+        ok &= np.abs(lam * (P_all @ up.T) - np.einsum("lk,lk->l", ctr, up)) <= half[:, 1]
         ci, li = np.nonzero(ok)
         if len(ci) == 0:
             return None
-        sP = S[ci, li]
         nl = n[li]
         P = P_all[ci]
-        img = P - 2.0 * sP[:, None] * nl
-        lam = s0[li] / (s0[li] + sP)  # the specular point is lam * img
-        q = lam[:, None] * img - ctr[li]
-        keep = (np.abs(np.einsum("ik,ik->i", q, along[li])) <= half[li, 0]) & \
-               (np.abs(np.einsum("ik,ik->i", q, up[li])) <= half[li, 1])
+        img = P - 2.0 * S[ci, li][:, None] * nl
+        keep = np.ones(len(ci), bool)
         if c.has_fov_limits:
             rg = np.sqrt(R2g[ci, li])
             keep &= ((rg >= c.range_min_m) & (rg <= c.range_max_m) & (img[:, 0] >= self._cos_az_fov *
@@ -545,7 +557,8 @@ class RadarModel:
                       v_point=None, v_sensor=cells.v_sensor)
 
     def _plane_stack(self, planes: list[ReflectingPlane]):
-        """World-frame (L, 3) normals, points, centres, along vectors and (L, 2) half extents.
+        """World-frame (L, 3) unit normals, points, centres, unit along vectors (made exactly
+        orthogonal to the normals) and (L, 2) half extents.
 
         Stacked once per planes list: a scenario's planes are the same every scan, and stacking
         tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the key holds
@@ -556,6 +569,10 @@ class RadarModel:
         if cached is None or len(cached[0]) != len(key) or any(a is not b for a, b in zip(cached[0], key)):
             stack = [np.stack([np.asarray(getattr(pl, name), dtype=np.float64) for pl in planes])
                      for name in ("normal", "point", "center", "along", "half_extent")]
+            n, along = stack[0], stack[3]
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            along -= np.einsum("lk,lk->l", along, n)[:, None] * n  # exactly in the plane
+            along /= np.linalg.norm(along, axis=1, keepdims=True)
             self._plane_cache = cached = (key, stack)
         return cached[1]
 
@@ -627,8 +644,36 @@ class RadarModel:
                                object_index=np.full(k, -1, np.int64), n_returns=np.zeros(k, np.int64))
 
 
+def _run_starts(sorted_keys: np.ndarray) -> np.ndarray:
+    """Start index of each run of equal values in a sorted, non-empty array."""
+    brk = np.empty(len(sorted_keys), bool)
+    brk[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=brk[1:])
+    return np.flatnonzero(brk)
+
+
+def _first_max_per_run(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Index of the first maximum of ``values`` within each run ``starts[i]:starts[i + 1]``."""
+    run = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))
+    cand = np.flatnonzero(values >= np.maximum.reduceat(values, starts)[run])
+    return cand[_run_starts(run[cand])]
+
+
+def _row_sums(rows: np.ndarray, M: np.ndarray, n_rows: int) -> np.ndarray:
+    """``(n_rows, m)`` sums of the rows of ``M`` (n, m) by their row label ``rows`` (n,): one
+    bincount over (label, column) bins, each summed in the order of ``M``'s rows."""
+    m = M.shape[1]
+    flat = (rows[:, None] * m + np.arange(m)).ravel()
+    return np.bincount(flat, weights=M.ravel(), minlength=n_rows * m).reshape(n_rows, m)
+
+
 def _top_k_per_group(group: np.ndarray, power: np.ndarray, k: int, rel_floor: float) -> np.ndarray:
-    """Mask of the ``k`` strongest rows of each group, dropping rows below ``rel_floor`` x the group's max."""
+    """Mask of the ``k`` strongest rows of each group, dropping rows below ``rel_floor`` x the
+    group's max (the first row on a tie of powers)."""
+    if k == 1 and len(group) and (group[1:] >= group[:-1]).all():  # sorted groups: one pass
+        keep = np.zeros(len(group), bool)
+        keep[_first_max_per_run(power, _run_starts(group))] = True
+        return keep
     order = np.lexsort((-power, group))
     g = group[order]
     start = np.empty(len(g), bool)
