@@ -24,6 +24,7 @@ class SceneHits:
     """Hits of one cast (only the rays that hit), world frame."""
 
     ray: np.ndarray  # (H,) index of the ray
+    direction: np.ndarray  # (H, 3) unit direction of the ray
     point: np.ndarray  # (H, 3)
     distance: np.ndarray  # (H,)
     normal: np.ndarray  # (H, 3) unit, facing the ray
@@ -92,7 +93,7 @@ class SceneSensor:
         T_act, v_act, w_act, speed, station = self.pose_actors(t)
         hits = self.caster.cast(origins, directions, max_range=max_range)
         ray = np.flatnonzero(hits.hit)
-        d = directions[ray] if directions.ndim == 2 else directions
+        d = directions[ray]
         o = origins[ray] if np.ndim(origins) == 2 else np.asarray(origins)
         dist = hits.distance[ray]
         point = o + dist[:, None] * d
@@ -100,7 +101,7 @@ class SceneSensor:
         gface = self._face_offset[actor + 1] + hits.face[ray]
         obj = hits.object_index[ray]
         if not kinematics:  # the lidar needs geometry and material only
-            return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
+            return SceneHits(ray, d, point, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
         H = len(ray)
         vel = np.zeros((H, 3))
         micro = np.zeros((H, 3))
@@ -118,7 +119,7 @@ class SceneSensor:
             body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
             spin, phase, rate = self.scenario.micro_motion(speed, station)
             micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], spin[a], phase[a], rate[a])
-        return SceneHits(ray, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
+        return SceneHits(ray, d, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
 
     def _micro(self, a, Ta, body, gface, spin, phase, phase_rate):
         """World-frame extra velocity of wheel and leg hits (per hit: actor ``a``, its pose, the
@@ -172,12 +173,12 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
     R = T_world_radar[:3, :3]
     origin = T_world_radar[:3, 3]
     hits = sensor.cast(t, origin, directions @ R.T, max_range=rays.max_range_m)
-    u = directions[hits.ray] @ R.T  # world-frame unit line of sight
+    u = hits.direction  # world-frame unit line of sight
     v_r = np.einsum("ij,ij->i", hits.velocity - v_radar_world, u)
     micro = np.einsum("ij,ij->i", hits.micro_velocity, u)
     objects = sensor.scenario.objects
     return RadarReturns(
-        xyz=(hits.point - origin) @ R,
+        xyz=hits.distance[:, None] * directions[hits.ray],
         v_r=v_r,
         instance=sensor._instance[hits.object_index],
         object_index=hits.object_index,

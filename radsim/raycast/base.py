@@ -193,7 +193,7 @@ class RayCaster(ABC):
         if not np.isfinite(T).all():
             raise ValueError("T_world_actor contains NaN or inf")
         R = T[:, :3, :3]
-        if not np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-6):
+        if np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max(initial=0.0) > 1e-6:
             raise ValueError("T_world_actor rotations must be orthonormal (rigid poses only)")
         self.actor_poses = T
         self._poses_changed()
