@@ -4,7 +4,9 @@ bare Embree cast of the same rays measured in the same run.
     python benchmarks/sim_speed.py [--frames 20] [--repeats 3] [--out benchmarks/results/sim_speed.md]
 
 Targets (2 cores): lidar frame (~65k rays) <= 40 ms with an overhead over the bare cast <= 1.5x;
-radar frame (default preset) <= 5 ms, i.e. the radar-only simulator at >= 200 frames/s.
+radar frame (default preset) <= 5 ms, i.e. the radar-only simulator at >= 200 frames/s. The
+throughput rows time whole runs of the radar-only simulator (``Simulator.frames``) in one process
+and with worker processes (``workers=2``, worker start included).
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3, help="runs over the frames; the median run is kept")
+    ap.add_argument("--run-frames", type=int, default=800, help="frames per throughput run")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "sim_speed.md")
     args = ap.parse_args(argv)
 
@@ -58,15 +61,15 @@ def main(argv=None) -> int:
         ego = sim.scenario.ego.state(t)
         T = ego.T_world_body[0] @ sim.rig.T_ego_radar
         v = ego.velocity[0] + np.cross(ego.angular_velocity[0], T[:3, 3] - ego.T_world_body[0, :3, 3])
-        sim.sensor._states, sim.sensor._caster_time = {}, None  # force the actor update, as in a real frame
+        sim.sensor._states, sim.sensor._extra, sim.sensor._caster_time = {}, {}, None  # force the actor update, as in a real frame
         radar_returns(sim.sensor, t, T, v, sim.radar_rays, sim._radar_dirs)
 
     def lidar_frame(j):
-        sim.sensor._states, sim.sensor._caster_time = {}, None
+        sim.sensor._states, sim.sensor._extra, sim.sensor._caster_time = {}, {}, None
         sim.lidar_sweep(j)
 
     def radar_frame(j):
-        sim.sensor._states, sim.sensor._caster_time = {}, None
+        sim.sensor._states, sim.sensor._extra, sim.sensor._caster_time = {}, {}, None
         sim.radar_scan(j)
 
     radar_only = Simulator("urban", seed=0, frames=args.frames + 1, lidar=False)
@@ -83,6 +86,18 @@ def main(argv=None) -> int:
         rows["frame_radar_only"].append(_median_ms(radar_only.frame, frames))
         rows["frame_full"].append(_median_ms(sim.frame, frames))
     med = {k: float(np.median(v)) for k, v in rows.items()}
+
+    # throughput: whole runs of the radar-only simulator, one process and two worker processes
+    long_run = Simulator("urban", seed=0, frames=args.run_frames + 1, lidar=False)
+    long_run.frame(0)
+    fps = {1: [], 2: []}
+    for _ in range(args.repeats):
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            n = sum(1 for _ in long_run.frames(range(1, args.run_frames + 1), workers=workers))
+            fps[workers].append(n / (time.perf_counter() - t0))
+            long_run._state_block = None  # start the next run cold as well
+    fps = {k: float(np.median(v)) for k, v in fps.items()}
     n_lidar = len(sim.lidar)
     n_radar = len(sim._radar_dirs)
     lines = [
@@ -105,7 +120,13 @@ def main(argv=None) -> int:
         f"| whole frame, radar only (`lidar=False`) | {n_radar} | {med['frame_radar_only']:.2f} | | |",
         f"| whole frame with lidar | {n_radar + n_lidar} | {med['frame_full']:.1f} | | |",
         "",
-        f"Radar-only simulator: {1000.0 / med['frame_radar_only']:.0f} frames/s.",
+        f"Radar-only simulator, whole runs of {args.run_frames} frames (`Simulator.frames`, median of "
+        f"{args.repeats} runs; mean time per frame, state blocks included):",
+        "",
+        "| processes | frames/s | ms per frame | target |",
+        "|---|---|---|---|",
+        f"| 1 (`workers=1`) | {fps[1]:.0f} | {1000.0 / fps[1]:.2f} | |",
+        f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | >= 200 frames/s |",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

@@ -94,6 +94,10 @@ class Simulator:
                  rig: SensorRig | None = None, **scenario_options):
         if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
             raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
+        # the arguments, as given: worker processes of frames(workers=N) rebuild the same simulator
+        self._spec = (scenario, dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar,
+                                     timing=timing, odometry=odometry, labels=labels, lidar_config=lidar_config,
+                                     radar_rays=radar_rays, raycaster=raycaster, rig=rig, **scenario_options))
         self.seed, self.sequence = int(seed), int(sequence)
         _single_threaded_blas()
         self.timing = _as(TimingConfig, timing, "timing")
@@ -150,6 +154,29 @@ class Simulator:
 
     def __getitem__(self, j: int) -> Frame:
         return self.frame(j)
+
+    def frames(self, indices=None, workers: int = 1):
+        """Frames ``indices`` (default: all), in that order.
+
+        With ``workers > 1`` they are simulated in that many worker processes, a block of
+        ``STATE_BLOCK`` consecutive frames per task, and yielded in order: the same frames, byte
+        for byte, as :meth:`frame` gives (a frame depends only on seed, sequence and index). Each
+        worker builds its own copy of this simulator from the arguments it was made with (about
+        half a second: worth it for hundreds of frames).
+        """
+        indices = range(self.n_frames) if indices is None else list(indices)
+        for j in indices:
+            if int(j) != j or not 0 <= j < self.n_frames:
+                raise IndexError(f"frame index {j!r} out of range 0..{self.n_frames - 1}")
+        if int(workers) != workers or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        if workers == 1:
+            for j in indices:
+                yield self.frame(j)
+            return
+        from .parallel import frames_in_workers
+
+        yield from frames_in_workers(self, self._spec, [int(j) for j in indices], int(workers), STATE_BLOCK)
 
     # --- one frame --------------------------------------------------------------------------
     def frame(self, j: int) -> Frame:

@@ -11,8 +11,10 @@ import pytest
 from radsim import Simulator
 from radsim.frame import STATIC
 from radsim.geometry import apply_T, inv_T
+from radsim.parallel import frames_in_workers
 from radsim.raycast import TriangleScene, make_caster
 from radsim.scenario import make_scenario
+from radsim.simulator import STATE_BLOCK
 
 EXACT = dict(radar="ideal", odometry="none")
 
@@ -182,6 +184,27 @@ def test_same_seed_same_bytes_random_access_equals_iteration():
         np.testing.assert_array_equal(frames[j].truth.radar_instance, fb.truth.radar_instance)
     c = Simulator("straight", seed=8, frames=6, lidar=False)
     assert c.frame(2).radar.tobytes() != b.frame(2).radar.tobytes()
+
+
+def test_frames_from_worker_processes_are_the_same_bytes():
+    """frames(workers=2) spawns processes that rebuild the simulator; frames cross a state block
+    (STATE_BLOCK = 16) and come in the order asked for, equal to frame(j) byte for byte."""
+    sim = Simulator("urban", seed=3, sequence=1, lidar=False, radar_rays={"az_step_deg": 1.0})
+    order = [40, 41, 3, 17, 16, 15, 90, 91, 92]
+    got = list(sim.frames(order, workers=2))  # the first ones simulated here, while the workers start
+    # and every one from the workers:
+    got += list(frames_in_workers(sim, sim._spec, order, 2, STATE_BLOCK, local_until_ready=False))
+    assert [f.observation.index for f in got] == order + order
+    for f in got:
+        ref = sim.frame(f.observation.index)
+        assert f.radar.tobytes() == ref.radar.tobytes()
+        assert f.truth.radar_true_xyz.tobytes() == ref.truth.radar_true_xyz.tobytes()
+        assert f.poses.T_odom_camera.tobytes() == ref.poses.T_odom_camera.tobytes()
+        assert f.labels.center.tobytes() == ref.labels.center.tobytes()
+    with pytest.raises(IndexError, match="out of range"):
+        next(sim.frames([len(sim)], workers=2))
+    with pytest.raises(ValueError, match="workers"):
+        next(sim.frames(workers=0))
 
 
 def test_timing_capture_near_delivery():
