@@ -115,7 +115,7 @@ class SceneSensor:
             a = actor[on_actor]
             Ta = T_act[a]
             rel = point[on_actor] - Ta[:, :3, 3]
-            vel[on_actor] = v_act[a] + np.cross(w_act[a], rel)
+            vel[on_actor] = v_act[a] + np.einsum("nij,nj->ni", _skew(w_act)[a], rel)  # v + w x rel
             body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
             spin, phase, rate = self.scenario.micro_motion(speed, station)
             micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], spin[a], phase[a], rate[a])
@@ -129,9 +129,10 @@ class SceneSensor:
         wheel = part == PART_WHEEL
         if wheel.any():
             # rolling without slip: spin about the body y axis; contact point at rest, top at 2v
-            c = self._wheel_centers[a[wheel], self._wheel[gface[wheel]]]
+            q = body[wheel] - self._wheel_centers[a[wheel], self._wheel[gface[wheel]]]
             w = spin[wheel]
-            out_body[wheel] = np.cross(np.column_stack([np.zeros_like(w), w, np.zeros_like(w)]), body[wheel] - c)
+            out_body[wheel, 0] = w * q[:, 2]  # (0, w, 0) x q
+            out_body[wheel, 2] = -w * q[:, 0]
         leg = ((part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)) & np.isfinite(phase)
         if leg.any():
             # each leg a pendulum about the hip, the right one half a cycle behind the left
@@ -167,12 +168,13 @@ class RadarRays:
 
 
 def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_radar_world: np.ndarray,
-                  rays: RadarRays, directions: np.ndarray) -> RadarReturns:
+                  rays: RadarRays, directions: np.ndarray, max_range: float | None = None) -> RadarReturns:
     """Exact returns of the radar at capture time ``t``; ``v_radar_world`` is the radar's own
-    velocity (ego velocity plus the ego's angular velocity times the lever arm)."""
+    velocity (ego velocity plus the ego's angular velocity times the lever arm). Rays are cast
+    to ``max_range`` (default ``rays.max_range_m``)."""
     R = T_world_radar[:3, :3]
     origin = T_world_radar[:3, 3]
-    hits = sensor.cast(t, origin, directions @ R.T, max_range=rays.max_range_m)
+    hits = sensor.cast(t, origin, directions @ R.T, max_range=rays.max_range_m if max_range is None else max_range)
     u = hits.direction  # world-frame unit line of sight
     v_r = np.einsum("ij,ij->i", hits.velocity - v_radar_world, u)
     micro = np.einsum("ij,ij->i", hits.micro_velocity, u)
@@ -192,6 +194,14 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
         ray_az_step=np.deg2rad(rays.az_step_deg),
         ray_el_step=np.deg2rad(rays.el_step_deg),
     )
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """(A, 3, 3) cross-product matrices: ``_skew(w)[i] @ x == np.cross(w[i], x)``."""
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return W
 
 
 def _hip_height(mesh) -> float:

@@ -128,6 +128,11 @@ class Simulator:
         self.radar_rays.validate()
         self._radar_dirs = self.radar_rays.directions()
         self.radar_model = _radar_model(radar)
+        # no need to cast radar rays beyond the range the radar reports (returns there are cut)
+        rc = getattr(self.radar_model, "config", None)
+        self._radar_cast_range = self.radar_rays.max_range_m
+        if rc is not None and rc.has_fov_limits:
+            self._radar_cast_range = min(self._radar_cast_range, rc.range_max_m)
         odo = OdometryConfig.preset(odometry) if isinstance(odometry, str) else _as(OdometryConfig, odometry, "odometry")
         self.odometry = Odometry(odo, self.seed, self.sequence, self.n_frames, 1.0 / self.timing.lidar_rate_hz)
         self.label_config = _as(LabelConfig, labels, "labels")
@@ -192,8 +197,9 @@ class Simulator:
         poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self.rig.T_ego_camera)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
+        label_rng = sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j) if self.label_config.noisy else None
         labels = make_labels(objects_l, T_world_lidar, calib.T_lidar_radar, calib.T_camera_lidar,
-                             self.label_config, sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j))
+                             self.label_config, label_rng)
         obs = Observation(self.sequence, j, self.clock.delivery_time(j), radar, lidar, labels, calib,
                           poses, self.clock.radar_timestamp(j))
         truth = Truth(lidar_time=t_lidar, T_world_lidar=T_world_lidar,
@@ -214,7 +220,8 @@ class Simulator:
         R = T_world_radar[:3, :3]
         v_radar = R.T @ v_radar_world
         w_radar = R.T @ ego.angular_velocity[0]
-        ret = radar_returns(self.sensor, t, T_world_radar, v_radar_world, self.radar_rays, self._radar_dirs)
+        ret = radar_returns(self.sensor, t, T_world_radar, v_radar_world, self.radar_rays, self._radar_dirs,
+                            max_range=self._radar_cast_range)
         det = self.radar_model.detect(ret, sensor_rng(self.seed, self.sequence, RADAR_SENSOR_CODE, k),
                                       self.scenario.planes, T_world_radar, radar_velocity=v_radar,
                                       point_velocity=ret.velocity)

@@ -24,6 +24,11 @@ class LabelConfig:
     center_sigma_m: float = 0.0
     size_sigma_fraction: float = 0.0
 
+    @property
+    def noisy(self) -> bool:
+        """Whether labels draw random numbers (any noise knob on)."""
+        return self.drop_probability > 0 or self.center_sigma_m > 0 or self.size_sigma_fraction > 0
+
     def validate(self):
         if not 0 <= self.drop_probability <= 1:
             raise ValueError(f"LabelConfig.drop_probability must be in [0, 1], got {self.drop_probability}")
@@ -47,7 +52,8 @@ def make_labels(objects: ObjectStates, T_world_lidar: np.ndarray, T_lidar_radar:
         return Labels.empty()
     T_lidar_obj = inv_T(T_world_lidar) @ objects.T_world_object
     corners = box_corners(objects.size)  # (K, 8, 3)
-    corners_cam = apply_T(T_camera_lidar @ T_lidar_obj[:, None], corners)
+    T_cam_obj = T_camera_lidar @ T_lidar_obj
+    corners_cam = np.einsum("kij,kcj->kci", T_cam_obj[:, :3, :3], corners) + T_cam_obj[:, None, :3, 3]
     half = np.deg2rad(config.camera_half_fov_deg)
     in_fov = (corners_cam[..., 2] > 0) & (np.abs(np.arctan2(corners_cam[..., 0], corners_cam[..., 2])) <= half)
     center_lidar = apply_T(T_lidar_obj, np.column_stack([np.zeros((len(objects), 2)), objects.size[:, 2] / 2]))

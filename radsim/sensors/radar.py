@@ -495,12 +495,12 @@ class RadarModel:
         P_all = cells.xyz[src]
         v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
         # planes in the radar frame, stacked: (L, 3) normals etc.
-        n_w, p0_w, ctr_w, along_w, half = self._plane_stack(planes)
+        n_w, p0_w, ctr_w, along_w, up_w, half = self._plane_stack(planes)
         n = n_w @ R.T
         p0 = p0_w @ R.T + t
         ctr = ctr_w @ R.T + t
         along = along_w @ R.T
-        up = np.cross(n, along)
+        up = up_w @ R.T
         s0 = -np.einsum("lk,lk->l", p0, n)  # signed distance of the radar from each plane
         live = np.abs(s0) >= dmin
         if c.has_fov_limits:
@@ -558,7 +558,7 @@ class RadarModel:
 
     def _plane_stack(self, planes: list[ReflectingPlane]):
         """World-frame (L, 3) unit normals, points, centres, unit along vectors (made exactly
-        orthogonal to the normals) and (L, 2) half extents.
+        orthogonal to the normals), up vectors (normal x along) and (L, 2) half extents.
 
         Stacked once per planes list: a scenario's planes are the same every scan, and stacking
         tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the key holds
@@ -573,6 +573,7 @@ class RadarModel:
             n /= np.linalg.norm(n, axis=1, keepdims=True)
             along -= np.einsum("lk,lk->l", along, n)[:, None] * n  # exactly in the plane
             along /= np.linalg.norm(along, axis=1, keepdims=True)
+            stack.insert(4, np.cross(n, along))  # up: the patch's second in-plane axis
             self._plane_cache = cached = (key, stack)
         return cached[1]
 
