@@ -122,6 +122,7 @@ class Simulator:
             raise ValueError(f"frames={frames} exceeds the scenario's {n_max} frames "
                              f"(duration {self.scenario.duration} s); pass a longer duration")
         self.rig = rig or SensorRig()
+        self._T_ego_radar, self._T_ego_camera = self.rig.T_ego_radar, self.rig.T_ego_camera  # fixed from here on
         self.lidar_enabled = bool(lidar)
         self.lidar = LidarModel(_as(LidarConfig, lidar_config, "lidar_config"))
         self.radar_rays = _as(RadarRays, radar_rays, "radar_rays")
@@ -194,7 +195,7 @@ class Simulator:
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         calib = self.rig.calibration
         t_pose = self.clock.pose_time(j)
-        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self.rig.T_ego_camera)
+        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self._T_ego_camera)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
         label_rng = sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j) if self.label_config.noisy else None
@@ -209,12 +210,11 @@ class Simulator:
 
     def radar_scan(self, j: int):
         """Radar columns (N, 7) of frame ``j`` and its truth fields."""
-        rig = self.rig
         k = self.clock.radar_scan(j)
         t = self.clock.capture_time(k)
         ego = self._ego(t)
         T_world_ego = ego.T_world_body[0]
-        T_world_radar = T_world_ego @ rig.T_ego_radar
+        T_world_radar = T_world_ego @ self._T_ego_radar
         v_radar_world = point_velocity(ego.velocity[0], ego.angular_velocity[0], T_world_ego[:3, 3],
                                        T_world_radar[:3, 3])  # omega x lever arm
         R = T_world_radar[:3, :3]

@@ -65,6 +65,7 @@ class Odometry:
         self._drift = np.cumsum(draws[:, :6] * sig_drift * planar * np.sqrt(dt), axis=0)
         self._white = draws[:, 6:12] * sig_white
         self._vel = draws[:, 12:15] * c.velocity_noise_mps
+        self._noise_T = T_from_vec6(self._drift + self._white)  # (n_frames, 4, 4) ego-frame pose errors
         self.n_frames = n_frames
 
     def _check(self, j):
@@ -74,7 +75,7 @@ class Odometry:
     def ego_pose(self, j: int, T_world_ego_true: np.ndarray) -> np.ndarray:
         """Reported ego pose (world = odom frame) of frame ``j``."""
         self._check(j)
-        return T_world_ego_true @ T_from_vec6(self._drift[j] + self._white[j])
+        return T_world_ego_true @ self._noise_T[j]
 
     def poses(self, j: int, T_world_ego_true: np.ndarray, T_ego_camera: np.ndarray) -> Poses:
         T_odom_camera = self.ego_pose(j, T_world_ego_true) @ T_ego_camera
