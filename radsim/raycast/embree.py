@@ -104,6 +104,9 @@ class EmbreeCaster(RayCaster):
                                              (scene.static_offsets - scene.static_normals @ self._shift)[:, None]])
         self._actor_scenes = [self._build(a.vertices, a.faces) for a in scene.actors]
         self._actor_planes = [np.hstack([a.normals, a.offsets[:, None]]) for a in scene.actors]
+        self._actor_planes_all = np.concatenate(self._actor_planes + [np.zeros((0, 4))])  # all actors' faces
+        self._actor_face_start = np.cumsum([0] + [len(a.faces) for a in scene.actors])[:-1]
+        self._actor_object = np.array([a.object_index for a in scene.actors], dtype=np.int64)
         self._actor_centers = np.array([a.center for a in scene.actors]).reshape(-1, 3)
         self._actor_radii = np.array([a.radius for a in scene.actors]) * (1 + 1e-9) + 1e-9
         pad = 1e-6  # body boxes, a little padded
@@ -120,6 +123,13 @@ class EmbreeCaster(RayCaster):
 
     def _poses_changed(self) -> None:
         self._merged = None
+        self._rotations = None
+
+    def _actor_rotations(self) -> np.ndarray:
+        """(A, 3, 3) contiguous rotations of the actor poses."""
+        if getattr(self, "_rotations", None) is None:
+            self._rotations = np.ascontiguousarray(self.actor_poses[:, :3, :3])
+        return self._rotations
 
     def _build_merged(self):
         """Rebuild mode: one world-frame (shifted) scene, one geometry per actor."""
@@ -195,7 +205,21 @@ class EmbreeCaster(RayCaster):
         inside the sphere) the body-frame box when ``box``, else every ray."""
         v = centers - origin
         dist = np.linalg.norm(v, axis=1)
-        for a in np.flatnonzero(dist - radii <= best.max()):
+        near = dist - radii <= best.max()
+        if near.sum() > 4:
+            # the rays' own cone (axis: their mean direction): actors wholly outside it are skipped
+            # without a per-ray test (a sensor's rays cover a part of the sphere around it)
+            axis = d.sum(axis=0)
+            norm = np.linalg.norm(axis)
+            if norm > 1e-6 * len(d):
+                axis /= norm
+                cos_half = float((d32 @ axis.astype(np.float32)).min()) - 1e-3  # float32 margin
+                if cos_half > 0.0:  # the cone is narrower than a half-space
+                    half = np.arccos(min(cos_half, 1.0))
+                    ang = np.arccos(np.clip((v @ axis) / np.maximum(dist, 1e-300), -1.0, 1.0))
+                    reach = half + np.arcsin(np.minimum(radii / np.maximum(dist, 1e-300), 1.0))
+                    near &= (dist <= radii) | (ang <= reach)
+        for a in np.flatnonzero(near):
             if dist[a] <= radii[a]:  # origin inside the sphere
                 idx = self._box_candidates(a, origin, d) if box else np.arange(len(d))
             else:  # cone test, one float32 mat-vec ((N,3)@(3,A) is oddly slow in OpenBLAS)
@@ -226,6 +250,10 @@ class EmbreeCaster(RayCaster):
         hits.normal[rows] = _against(n[better], nd[better])
 
     def _cast_actors_instanced(self, o, d, d32, single, best, hits):
+        # Each actor's candidate rays are cast in its body frame against the static hits; the
+        # float64 distances and the nearest actor hit of every ray are then found in one pass over
+        # all actors' hits (the first actor on an exact tie).
+        parts = []  # per actor: (actor, rays, Embree result, body-frame origin(s), body-frame directions)
         for a, idx in self._actor_candidates(o, d, single, best, d32):
             if idx.size == 0:
                 continue
@@ -235,9 +263,40 @@ class EmbreeCaster(RayCaster):
             db = d[idx] @ R
             ob32 = np.broadcast_to(ob.astype(np.float32), db.shape)
             r = self._actor_scenes[a].run(ob32, db.astype(np.float32), dists=_tfar32(best[idx]), output=1)
-            hit, f, t, n, nd = _plane_hits(r, self._actor_planes[a], ob, db, single)
-            if hit.any():
-                self._accept(idx, hit, t, n @ R.T, nd, f, a, best, hits)
+            parts.append((a, idx, r, np.broadcast_to(ob, db.shape) if single else ob, db))
+        if not parts:
+            return
+        actor = np.concatenate([np.full(len(idx), a) for a, idx, *_ in parts])
+        rows = np.concatenate([p[1] for p in parts])
+        face = np.concatenate([p[2]["primID"] for p in parts])
+        tfar = np.concatenate([p[2]["tfar"] for p in parts])
+        ob = np.concatenate([p[3] for p in parts])
+        db = np.concatenate([p[4] for p in parts])
+        h = np.flatnonzero(face >= 0)
+        actor, rows, face, ob, db = actor[h], rows[h], face[h], ob[h], db[h]
+        plane = self._actor_planes_all[self._actor_face_start[actor] + face]
+        n = plane[:, :3]
+        nd = np.einsum("ij,ij->i", n, db)
+        ok = np.abs(nd) >= _MIN_COS
+        t = np.where(ok, (plane[:, 3] - np.einsum("ij,ij->i", n, ob)) / np.where(ok, nd, 1.0), tfar[h])
+        t = np.maximum(t, 0.0)
+        better = np.flatnonzero(t < best[rows])
+        k = better[np.argsort(rows[better], kind="stable")]  # by ray, in actor order (nearly sorted: fast)
+        new = np.ones(len(k), bool)
+        new[1:] = rows[k[1:]] != rows[k[:-1]]
+        if not new.all():  # rays that hit several actors keep the nearest (the first on a tie)
+            run = np.cumsum(new) - 1
+            near = np.flatnonzero(t[k] <= np.minimum.reduceat(t[k], np.flatnonzero(new))[run])
+            first = np.ones(len(near), bool)
+            first[1:] = run[near[1:]] != run[near[:-1]]
+            k = k[near[first]]
+        r = rows[k]
+        best[r] = hits.distance[r] = t[k]
+        hits.object_index[r] = self._actor_object[actor[k]]
+        hits.face[r] = face[k]
+        hits.actor[r] = actor[k]
+        n_world = np.einsum("kij,kj->ki", self._actor_rotations()[actor[k]], n[k])
+        hits.normal[r] = _against(n_world, nd[k])
 
     def _cast_actors_merged(self, o, o_s, d, d32, single, best, hits):
         if self._merged is None:
