@@ -410,8 +410,8 @@ class RadarModel:
                                                    10.0 ** (-c.angle_sidelobe_db / 10.0)))
         else:
             kept = np.arange(len(cstart))
-        # Sums over the returns of the kept cells, and over those of their dominant groups: one
-        # bincount over (row, column) bins each.
+        # Power-weighted sums over the returns of the kept cells, and over those of their dominant
+        # groups (bincount is numpy's fastest grouped sum).
         n_k = len(kept)
         cell_id = np.full(len(cstart), -1)
         cell_id[kept] = np.arange(n_k)
@@ -422,32 +422,35 @@ class RadarModel:
         rg = group_id[ginv]
         in_dom = np.flatnonzero(rg >= 0)
         src_cell, src_dom = (in_cell, in_dom) if idx is None else (idx[in_cell], idx[in_dom])
-        wc = w[in_cell]
-        cols = [wc, wc * x[in_cell], wc * y[in_cell], wc * z[in_cell], wc * v_meas[in_cell], sigma[in_cell],
-                np.ones(len(in_cell))]
+        rc, rg = rc[in_cell], rg[in_dom]
+
+        def csum(v):
+            return np.bincount(rc, weights=v, minlength=n_k)
+
+        def dsum(v):
+            return np.bincount(rg, weights=v, minlength=n_k)
+
+        wc, wd = w[in_cell], w[in_dom]
+        cw, dw = csum(wc), dsum(wd)
+        cxyz = np.column_stack([csum(wc * x[in_cell]), csum(wc * y[in_cell]), csum(wc * z[in_cell])]) / cw[:, None]
         if v_point is not None:
-            cols += list((wc[:, None] * v_point[src_cell]).T)
-        C = _row_sums(rc[in_cell], np.stack(cols, axis=1), n_k)
-        wd = w[in_dom]
-        body = np.asarray(returns.body_xyz, dtype=np.float64)[src_dom]
-        D = _row_sums(rg[in_dom], np.column_stack([wd, wd * x[in_dom], wd * y[in_dom], wd * z[in_dom],
-                                                  wd[:, None] * body, wd * v_true[in_dom]]), n_k)
-        cw, dw = C[:, 0], D[:, 0]
-        cxyz = C[:, 1:4] / cw[:, None]
-        if v_point is not None:
-            cell_v_point = C[:, 7:10] / cw[:, None]
+            vp = v_point[src_cell]
+            cell_v_point = np.column_stack([csum(wc * vp[:, i]) for i in range(3)]) / cw[:, None]
         elif need_v_point:  # the cell's velocity along its line of sight: exact for static cells
             u = cxyz / np.linalg.norm(cxyz, axis=1, keepdims=True)
-            cell_v_point = u * (C[:, 4] / cw + u @ v_sensor)[:, None]
+            cell_v_point = u * (csum(wc * v_true[in_cell]) / cw + u @ v_sensor)[:, None]
         else:
             cell_v_point = None
+        body = np.asarray(returns.body_xyz, dtype=np.float64)[src_dom]
+        true_xyz = np.column_stack([dsum(wd * x[in_dom]), dsum(wd * y[in_dom]), dsum(wd * z[in_dom])]) / dw[:, None]
+        body_xyz = np.column_stack([dsum(wd * body[:, i]) for i in range(3)]) / dw[:, None]
         # the first return of each dominant group (instance and object are shared; STATIC cells
         # take the object of their first return), whatever order the sort left equal keys in
         rep = np.minimum.reduceat(order, gstart)[dom[kept]]
         return _Cells(
-            xyz=cxyz, v=C[:, 4] / cw, snr=self._loop_gain * cw, rcs=C[:, 5],
-            instance=instance[rep], true_xyz=D[:, 1:4] / dw[:, None], body_xyz=D[:, 4:7] / dw[:, None],
-            true_v=D[:, 7] / dw, object_index=object_index[rep], n_returns=C[:, 6].astype(np.int64),
+            xyz=cxyz, v=csum(wc * v_meas[in_cell]) / cw, snr=self._loop_gain * cw, rcs=csum(sigma[in_cell]),
+            instance=instance[rep], true_xyz=true_xyz, body_xyz=body_xyz, true_v=dsum(wd * v_true[in_dom]) / dw,
+            object_index=object_index[rep], n_returns=np.bincount(rc, minlength=n_k),
             v_point=cell_v_point, v_sensor=v_sensor)
 
     @staticmethod
@@ -658,14 +661,6 @@ def _first_max_per_run(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
     run = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))
     cand = np.flatnonzero(values >= np.maximum.reduceat(values, starts)[run])
     return cand[_run_starts(run[cand])]
-
-
-def _row_sums(rows: np.ndarray, M: np.ndarray, n_rows: int) -> np.ndarray:
-    """``(n_rows, m)`` sums of the rows of ``M`` (n, m) by their row label ``rows`` (n,): one
-    bincount over (label, column) bins, each summed in the order of ``M``'s rows."""
-    m = M.shape[1]
-    flat = (rows[:, None] * m + np.arange(m)).ravel()
-    return np.bincount(flat, weights=M.ravel(), minlength=n_rows * m).reshape(n_rows, m)
 
 
 def _top_k_per_group(group: np.ndarray, power: np.ndarray, k: int, rel_floor: float) -> np.ndarray:
