@@ -190,10 +190,11 @@ class RadarModel:
                                  for t in table])
         self._width_t = np.array([max(t.specular_width_deg, 1e-6) * _DEG for t in table])
         self._spec_cos_t = np.cos(np.minimum(6.0 * self._width_t, np.pi / 2))
-        self._cos_az_fov = math.cos(c.az_fov_deg * _DEG)
+        # FoV edges widened by 1e-9 rad: rays cast exactly along an edge stay in despite round-off
+        self._cos_az_fov = math.cos(c.az_fov_deg * _DEG + 1e-9)
         # expected SNR below which Pd < 1e-6 (ghost candidates below it are skipped)
         self._ghost_min_snr = self._min_snr_for_pd(1e-6)
-        self._sin_el_fov = math.sin(c.el_fov_deg * _DEG)
+        self._sin_el_fov = math.sin(c.el_fov_deg * _DEG + 1e-9)
 
     def _min_snr_for_pd(self, pd: float) -> float:
         c = self.config
