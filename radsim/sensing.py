@@ -176,8 +176,14 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
     origin = T_world_radar[:3, 3]
     hits = sensor.cast(t, origin, directions @ R.T, max_range=rays.max_range_m if max_range is None else max_range)
     u = hits.direction  # world-frame unit line of sight
-    v_r = np.einsum("ij,ij->i", hits.velocity - v_radar_world, u)
-    micro = np.einsum("ij,ij->i", hits.micro_velocity, u)
+    # only actor hits move (static ones have zero velocity and micro-motion)
+    on = np.flatnonzero(hits.actor >= 0)
+    v_r = -(u @ v_radar_world)
+    v_r[on] += np.einsum("ij,ij->i", hits.velocity[on], u[on])
+    micro = np.zeros(len(v_r))
+    micro[on] = np.einsum("ij,ij->i", hits.micro_velocity[on], u[on])
+    velocity = np.zeros_like(hits.velocity)
+    velocity[on] = hits.velocity[on] @ R
     objects = sensor.scenario.objects
     return RadarReturns(
         xyz=hits.distance[:, None] * directions[hits.ray],
@@ -190,7 +196,7 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
         body_xyz=hits.body_point,
         cls=objects.cls[hits.object_index],
         micro_v_r=micro,
-        velocity=hits.velocity @ R,
+        velocity=velocity,
         ray_az_step=np.deg2rad(rays.az_step_deg),
         ray_el_step=np.deg2rad(rays.el_step_deg),
     )

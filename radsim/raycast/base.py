@@ -165,7 +165,7 @@ def prepare_rays(origins, directions) -> tuple[np.ndarray, np.ndarray]:
     l2 = np.einsum("ij,ij->i", d, d)
     if not (np.isfinite(l2).all() and (l2 > 0).all()):
         raise ValueError("directions must be finite and non-zero")
-    if np.abs(l2 - 1.0).max(initial=0.0) > 4e-16:  # not unit to float64 round-off: normalise
+    if np.abs(l2 - 1.0).max(initial=0.0) > 1e-14:  # not unit to a few ulp (rotated unit vectors are): normalise
         d = d / np.sqrt(l2)[:, None]
     return o, d
 
