@@ -441,3 +441,15 @@ def test_vod_preset_on_a_street_like_scene():
     assert 30 < len(det) <= RadarConfig().max_reports
     assert np.all(np.isin(det.instance, [STATIC, FALSE_ALARM, GHOST]))
     assert isinstance(det, RadarDetections) and det.xyz.shape == (len(det), 3)
+
+
+def test_vod_preset_gives_200_to_400_points_a_scan_on_urban():
+    """The issue's target for the default preset (VoD's example scans hold 242-352). Measured on
+    urban seed 0, every 5th frame of the 20 s sequence: 225-394 points, mean 308. Deterministic, so
+    this guards the tuning (range_ref_m) against changes of the scene or the model."""
+    from radsim import Simulator
+
+    sim = Simulator("urban", seed=0, lidar=False)
+    counts = np.array([len(sim.frame(j).radar) for j in range(0, len(sim), 20)])
+    assert counts.min() >= 200 and counts.max() <= 400, counts
+    assert 250 <= counts.mean() <= 350, counts.mean()

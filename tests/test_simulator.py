@@ -306,3 +306,40 @@ def test_the_scene_does_not_depend_on_the_number_of_frames():
     assert fa.radar.tobytes() == fb.radar.tobytes()  # includes v_r_compensated (odometry velocity)
     assert fa.poses.T_odom_camera.tobytes() == fb.poses.T_odom_camera.tobytes()  # odometry drift
     assert len(a.scenario.actors) == len(b.scenario.actors)
+
+
+def test_footprint_clearance_geometry():
+    """Two 4 x 2 m cars side by side: centres 2.6 m apart leave a 0.6 m gap (fine at 0.3 m
+    clearance), 2.2 m apart only 0.2 m; a car turned 90 deg in front closes a 1 m gap; a car
+    driving through another is too close."""
+    from radsim.scenario.clearance import Footprints, too_close
+
+    def box(x, y, yaw=0.0, n=1):
+        c, s = np.cos(yaw), np.sin(yaw)
+        axes = np.tile(np.array([[c, s], [-s, c]]), (n, 1, 1))
+        return Footprints(np.tile([x, y], (n, 1)).astype(float), axes, np.array([2.0, 1.0]))
+
+    a = box(0.0, 0.0)
+    assert too_close(a, [box(0.0, 2.6), box(0.0, 2.2), box(4.1, 0.0), box(3.9, 0.0)]).tolist() == \
+        [False, True, True, True]
+    # turned 90 deg: its half length now lies along y; x gap = 4 - 2 - 1 = 1.0 m, then 0.1 m
+    assert too_close(a, [box(4.0, 0.0, np.pi / 2), box(3.1 + 0.0, 0.0, np.pi / 2)]).tolist() == [False, True]
+    # a car overtaking through the other over 3 samples
+    through = Footprints(np.array([[-6.0, 0.0], [0.0, 0.0], [6.0, 0.0]]), box(0, 0, n=3).axes, np.array([2.0, 1.0]))
+    assert too_close(box(0.0, 0.0, n=3), [through]).tolist() == [True]
+
+
+@pytest.mark.parametrize("name", ["urban", "intersection", "straight"])
+def test_movers_never_overlap(name):
+    """No actor's footprint touches the ego's or another actor's, checked at times between the
+    builder's samples (it keeps 0.3 m clearance at 0.05 s steps)."""
+    from radsim.scenario.clearance import EGO_CENTER_AHEAD_M, EGO_LENGTH_M, EGO_WIDTH_M, footprints, too_close
+
+    for seed in (0, 1, 2):
+        sc = make_scenario(name, seed)
+        t = np.arange(0.0125, sc.duration, 0.025)
+        ego = footprints(sc.ego, t, EGO_LENGTH_M, EGO_WIDTH_M, EGO_CENTER_AHEAD_M)
+        movers = [footprints(a.trajectory, t, a.size[0], a.size[1]) for a in sc.actors]
+        assert len(movers) >= 3
+        for i, fp in enumerate([ego] + movers):
+            assert not too_close(fp, movers[i:], clearance=0.0).any(), (name, seed, i)

@@ -206,38 +206,61 @@ def add_crossing_pedestrian(b, rng, street: Route, s_cross: float, half_width: f
     return add_pedestrian(b, rng, cross, 0.0, 0.0, 0.0, 1, changes)
 
 
+PLACEMENT_TRIES = 8  # fresh draws for an actor the builder refuses (too close to another mover)
+
+
+def _place(draw) -> None:
+    """Add one actor with ``draw()`` (it draws the actor's parameters and returns the builder's
+    answer), drawing again while the builder refuses it; after PLACEMENT_TRIES it is left out."""
+    for _ in range(PLACEMENT_TRIES):
+        if draw() is not None:
+            return
+
+
 def _populate_street(b, rng, route, layout, s_lo, s_hi, ego_s, duration, n_same, n_oncoming, n_cyc, n_ped,
                      ego_speed, lane_changes=0):
     """Mixed traffic on one street."""
     lanes = layout.lanes_per_direction
-    for _ in range(n_same):
+    left = [lane_changes]  # lane changes still to hand out
+
+    def same_direction():
         lane = int(rng.integers(0, lanes))
         s = ego_s + rng.choice([-1, 1]) * rng.uniform(12, 70)
         shifts = []
-        if lane_changes and lanes > 1 and rng.random() < 0.6:
-            target = 1 - lane
+        change = bool(left[0] and lanes > 1 and rng.random() < 0.6)
+        if change:
             s_lc = s + rng.uniform(10, 60)
-            shifts = [(s_lc, rng.uniform(30, 50), layout.lane_center(target))]
-            lane_changes -= 1
-        add_car(b, rng, route, s, layout.lane_center(lane), ego_speed * rng.uniform(0.8, 1.25), 1, shifts=shifts)
-    for _ in range(n_oncoming):
+            shifts = [(s_lc, rng.uniform(30, 50), layout.lane_center(1 - lane))]
+        car = add_car(b, rng, route, s, layout.lane_center(lane), ego_speed * rng.uniform(0.8, 1.25), 1, shifts=shifts)
+        if car is not None and change:
+            left[0] -= 1
+        return car
+
+    def oncoming():
         lane = -int(rng.integers(1, lanes + 1))
-        add_car(b, rng, route, rng.uniform(ego_s + 30, s_hi), layout.lane_center(lane), rng.uniform(20, 40) * KMH, -1)
-    for _ in range(n_cyc):
+        return add_car(b, rng, route, rng.uniform(ego_s + 30, s_hi), layout.lane_center(lane),
+                       rng.uniform(20, 40) * KMH, -1)
+
+    def cyclist():
         d = -(lanes * layout.lane_width - 0.8)
         direction = 1 if rng.random() < 0.6 else -1
-        add_cyclist(b, rng, route, rng.uniform(ego_s - 20, ego_s + 80), d * direction, rng.uniform(3.5, 6.0),
-                    direction)
+        return add_cyclist(b, rng, route, rng.uniform(ego_s - 20, ego_s + 80), d * direction, rng.uniform(3.5, 6.0),
+                           direction)
+
     sw = layout.road_edge + layout.sidewalk_width / 2
-    for _ in range(n_ped):
+
+    def pedestrian():
         if rng.random() < 0.35:
-            add_crossing_pedestrian(b, rng, route, rng.uniform(ego_s + 15, ego_s + 120), layout.road_edge + 0.5,
-                                    rng.uniform(0.0, max(0.1, duration - 4)), rng.uniform(1.1, 1.6),
-                                    bool(rng.random() < 0.5))
-        else:
-            side = rng.choice([-1.0, 1.0])
-            add_pedestrian(b, rng, route, rng.uniform(ego_s - 10, ego_s + 100), side * sw + rng.uniform(-1, 1),
-                           rng.uniform(1.0, 1.6), int(rng.choice([-1, 1])))
+            return add_crossing_pedestrian(b, rng, route, rng.uniform(ego_s + 15, ego_s + 120), layout.road_edge + 0.5,
+                                           rng.uniform(0.0, max(0.1, duration - 4)), rng.uniform(1.1, 1.6),
+                                           bool(rng.random() < 0.5))
+        side = rng.choice([-1.0, 1.0])
+        return add_pedestrian(b, rng, route, rng.uniform(ego_s - 10, ego_s + 100), side * sw + rng.uniform(-1, 1),
+                              rng.uniform(1.0, 1.6), int(rng.choice([-1, 1])))
+
+    for draw, count in ((same_direction, n_same), (oncoming, n_oncoming), (cyclist, n_cyc), (pedestrian, n_ped)):
+        for _ in range(count):
+            _place(draw)
 
 
 def _ego(route, profile, s_start, d):
@@ -260,12 +283,13 @@ def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors:
     route = Route((-60.0, 0.0), 0.0, [(400.0, 0.0)])
     ego_s = 60.0
     v = speed_kmh * KMH
-    b = SceneBuilder()
+    ego = _ego(route, SpeedProfile(v), ego_s, layout.lane_center(0))
+    b = SceneBuilder(ego, duration)
     build_street(b, rng, route, 0.0, ego_s + v * duration + 130, layout, parked_density=0.6)
     n_on = actors // 2
     _populate_street(b, rng, route, layout, 0.0, ego_s + v * duration + 120, ego_s, duration, 1, n_on,
                      max(0, actors - n_on - 2), 1, v)
-    return b.build("straight", seed, duration, _ego(route, SpeedProfile(v), ego_s, layout.lane_center(0)))
+    return b.build("straight", seed, duration, ego)
 
 
 def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
@@ -290,7 +314,8 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence
         changes += [(ts, 3.0, 0.0), (ts + 5.0, 3.0, v_cruise)]
     changes = [c for c in changes if c[0] < duration]
     s_end = ego_s + 35 * KMH * duration + 130
-    b = SceneBuilder()
+    ego = _ego(route, SpeedProfile(v_turn, changes), ego_s, layout.lane_center(0))
+    b = SceneBuilder(ego, duration)
     build_street(b, rng, route, 0.0, s_end, layout, parked_density=0.45, guard_rail=bool(rng.random() < 0.5))
     n = int(rng.integers(10, 31)) if actors is None else int(actors)
     n_same = max(1, int(round(0.3 * n)))
@@ -299,7 +324,7 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence
     n_ped = max(0, n - n_same - n_on - n_cyc)
     _populate_street(b, rng, route, layout, 0.0, s_end - 60, ego_s, duration, n_same, n_on, n_cyc, n_ped,
                      v_cruise, lane_changes=2)
-    return b.build("urban", seed, duration, _ego(route, SpeedProfile(v_turn, changes), ego_s, layout.lane_center(0)))
+    return b.build("urban", seed, duration, ego)
 
 
 def intersection(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
@@ -326,28 +351,31 @@ def intersection(seed: int, duration: float = 20.0, actors: int | None = None, s
     v_turn = rng.uniform(10, 15) * KMH
     t_turn = approach / v_app
     profile = SpeedProfile(v_app, [(max(0.1, t_turn - 3.5), 3.0, v_turn), (t_turn + 3.0, 3.0, v_app)])
+    ego = _ego(ego_route, profile, 0.0, 0.0)
+    b.avoid(ego, duration)
     n = int(rng.integers(10, 25)) if actors is None else int(actors)
-    k = 0
-    while k < n:  # crossing traffic first, then oncoming, pedestrians at the corners
+
+    def actor():  # crossing traffic most often, then oncoming, cyclists, pedestrians at the corners
         r = rng.random()
         if r < 0.45:
             direction = int(rng.choice([-1, 1]))
             lane = layout.lane_center(0) if direction > 0 else layout.lane_center(-1)
             s0 = 250.0 - direction * rng.uniform(20, 120)
-            add_car(b, rng, cross, s0, lane, rng.uniform(20, 40) * KMH, direction)
-        elif r < 0.65:
-            add_car(b, rng, main, x_main + rng.uniform(15, 120), -ego_d, rng.uniform(20, 40) * KMH, -1)
-        elif r < 0.75:
-            add_cyclist(b, rng, cross, 250.0 + rng.uniform(-60, 60), -(layout.lane_width - 0.8),
-                        rng.uniform(3.5, 6.0))
-        else:
-            street, s_c = (main, x_main + rng.choice([-1, 1]) * (half - 1.0)) if rng.random() < 0.5 else \
-                (cross, 250.0 + rng.choice([-1, 1]) * (half - 1.0))
-            add_crossing_pedestrian(b, rng, street, s_c, layout.road_edge + 0.5,
-                                    rng.uniform(0, max(0.1, duration - 4)), rng.uniform(1.1, 1.6),
-                                    bool(rng.random() < 0.5))
-        k += 1
-    return b.build("intersection", seed, duration, _ego(ego_route, profile, 0.0, 0.0))
+            return add_car(b, rng, cross, s0, lane, rng.uniform(20, 40) * KMH, direction)
+        if r < 0.65:
+            return add_car(b, rng, main, x_main + rng.uniform(15, 120), -ego_d, rng.uniform(20, 40) * KMH, -1)
+        if r < 0.75:
+            return add_cyclist(b, rng, cross, 250.0 + rng.uniform(-60, 60), -(layout.lane_width - 0.8),
+                               rng.uniform(3.5, 6.0))
+        street, s_c = (main, x_main + rng.choice([-1, 1]) * (half - 1.0)) if rng.random() < 0.5 else \
+            (cross, 250.0 + rng.choice([-1, 1]) * (half - 1.0))
+        return add_crossing_pedestrian(b, rng, street, s_c, layout.road_edge + 0.5,
+                                       rng.uniform(0, max(0.1, duration - 4)), rng.uniform(1.1, 1.6),
+                                       bool(rng.random() < 0.5))
+
+    for _ in range(n):
+        _place(actor)
+    return b.build("intersection", seed, duration, ego)
 
 
 PRESETS = {"straight": straight, "urban": urban, "intersection": intersection}

@@ -13,6 +13,8 @@ import numpy as np
 
 from ..frame import STATIC, ObjectStates
 from ..sensors.returns import ReflectingPlane
+from .clearance import (EGO_CENTER_AHEAD_M, EGO_LENGTH_M, EGO_WIDTH_M, SAMPLE_S, Footprints, footprints,
+                        too_close)
 from .meshes import PartMesh
 from .motion import Trajectory, states_at_times
 
@@ -110,9 +112,18 @@ class Scenario:
 
 
 class SceneBuilder:
-    """Collects static pieces and actors, then freezes them into a :class:`Scenario`."""
+    """Collects static pieces and actors, then freezes them into a :class:`Scenario`.
 
-    def __init__(self):
+    With the ego trajectory and the duration given, :meth:`add_actor` refuses (returns None) an
+    actor whose ground footprint would come within ``clearance.CLEARANCE_M`` of the ego's or of an
+    accepted actor's at any time of the scenario (sampled every ``clearance.SAMPLE_S``).
+    """
+
+    def __init__(self, ego: Trajectory | None = None, duration: float = 0.0):
+        self._ego_footprint = None
+        self._footprints: list[Footprints] = []  # of the accepted actors
+        if ego is not None:
+            self.avoid(ego, duration)
         self._verts, self._faces, self._fobj, self._fmat = [], [], [], []
         self._nverts = 0
         self._rows: list[tuple] = []  # (track_id, cls, kind, size, actor, T)
@@ -120,6 +131,11 @@ class SceneBuilder:
         self.actor_object: list[int] = []
         self.planes: list[ReflectingPlane] = []
         self._next_track = 0
+
+    def avoid(self, ego: Trajectory, duration: float) -> None:
+        """From now on refuse actors that would come too close to ``ego`` (or to each other)."""
+        self._times = np.arange(0.0, duration + 1e-9, SAMPLE_S)
+        self._ego_footprint = footprints(ego, self._times, EGO_LENGTH_M, EGO_WIDTH_M, EGO_CENTER_AHEAD_M)
 
     def new_track_id(self) -> int:
         self._next_track += 1
@@ -151,7 +167,13 @@ class SceneBuilder:
         self._fmat.append(np.full(len(faces), material, np.int64))
         return obj
 
-    def add_actor(self, cls: str, size, trajectory: Trajectory, mesh: PartMesh, stride: float = 0.0) -> Actor:
+    def add_actor(self, cls: str, size, trajectory: Trajectory, mesh: PartMesh, stride: float = 0.0) -> Actor | None:
+        """Add a mover; None (nothing added) when it would come too close to the ego or another actor."""
+        if self._ego_footprint is not None:
+            fp = footprints(trajectory, self._times, float(size[0]), float(size[1]))
+            if too_close(fp, [self._ego_footprint] + self._footprints).any():
+                return None
+            self._footprints.append(fp)
         actor = Actor(self.new_track_id(), cls, tuple(float(x) for x in size), trajectory, mesh, stride)
         obj = self._row(actor.track_id, cls, cls.lower(), actor.size, len(self.actors), np.eye(4))
         self.actors.append(actor)
