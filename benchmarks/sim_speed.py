@@ -90,12 +90,18 @@ def main(argv=None) -> int:
     # throughput: whole runs of the radar-only simulator, one process and two worker processes
     long_run = Simulator("urban", seed=0, frames=args.run_frames + 1, lidar=False)
     long_run.frame(0)
-    fps = {1: [], 2: []}
+    fps = {1: [], 2: [], "2 steady": []}
     for _ in range(args.repeats):
         for workers in (1, 2):
             t0 = time.perf_counter()
-            n = sum(1 for _ in long_run.frames(range(1, args.run_frames + 1), workers=workers))
-            fps[workers].append(n / (time.perf_counter() - t0))
+            t_first, n = None, 0
+            for _frame in long_run.frames(range(1, args.run_frames + 1), workers=workers):
+                n += 1
+                t_first = t_first or time.perf_counter()
+            t_end = time.perf_counter()
+            fps[workers].append(n / (t_end - t0))
+            if workers == 2:  # from the first frame on: the workers' start left out
+                fps["2 steady"].append((n - 1) / (t_end - t_first))
             long_run._state_block = None  # start the next run cold as well
     fps = {k: float(np.median(v)) for k, v in fps.items()}
     n_lidar = len(sim.lidar)
@@ -127,6 +133,7 @@ def main(argv=None) -> int:
         "|---|---|---|---|",
         f"| 1 (`workers=1`) | {fps[1]:.0f} | {1000.0 / fps[1]:.2f} | |",
         f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | >= 200 frames/s |",
+        f"| 2 (`workers=2`, from the first frame on) | {fps['2 steady']:.0f} | {1000.0 / fps['2 steady']:.2f} | |",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

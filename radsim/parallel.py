@@ -1,16 +1,18 @@
 """Frames of one simulator from worker processes (``Simulator.frames(workers=N)``).
 
 ``N`` worker processes are spawned (not forked: Embree and BLAS keep threads that a fork would
-not carry); each builds its own :class:`~radsim.simulator.Simulator` from the arguments of the
-caller's. Work goes in tasks of consecutive frames within one state block, so the block-wise state
-evaluation stays amortised. Until the workers are up (about half a second) the caller simulates
-the tasks itself; from then on every task goes to the workers, two per worker in flight, and the
-caller only collects. Frames are yielded in the order asked for. A frame depends only on (seed,
+not carry); each builds its own :class:`~radsim.simulator.Simulator` from the caller's scenario
+(sent over, so the scene is not built again) and arguments: about half a second. Work goes in
+tasks of consecutive frames within one state block, so the block-wise state evaluation stays
+amortised, two tasks per worker in flight; the caller only collects. When the machine has a core
+to spare beyond the workers, the caller also simulates the first tasks itself until a worker is
+up (on 2 cores with 2 workers that only slows the workers' start). Frames are yielded in the order asked for. A frame depends only on (seed,
 sequence, index), so the result does not depend on the number of workers.
 """
 from __future__ import annotations
 
 import itertools
+import os
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
@@ -33,10 +35,14 @@ def _simulate(indices: list[int]):
     return [_SIM.frame(j) for j in indices]
 
 
-def frames_in_workers(sim, spec, indices: list[int], workers: int, block: int, local_until_ready: bool = True):
+def frames_in_workers(sim, spec, indices: list[int], workers: int, block: int,
+                      local_until_ready: bool | None = None):
     """Yield the frames ``indices`` of ``sim`` (made from ``spec`` = ``(scenario, kwargs)``),
-    simulated by ``workers`` spawned processes (and by this one until they are ready, unless
-    ``local_until_ready`` is False), in runs of consecutive indices within one ``block``."""
+    simulated by ``workers`` spawned processes, in runs of consecutive indices within one
+    ``block``; this process simulates tasks itself until a worker is ready when
+    ``local_until_ready`` (default: when the machine has more cores than ``workers``)."""
+    if local_until_ready is None:
+        local_until_ready = (os.cpu_count() or 1) > workers
     tasks = [list(run) for _, run in itertools.groupby(indices, key=lambda j: j // block)]
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                initializer=_init_worker, initargs=(spec,))

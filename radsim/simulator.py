@@ -95,9 +95,10 @@ class Simulator:
         if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
             raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
         # the arguments, as given: worker processes of frames(workers=N) rebuild the same simulator
-        self._spec = (scenario, dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar,
-                                     timing=timing, odometry=odometry, labels=labels, lidar_config=lidar_config,
-                                     radar_rays=radar_rays, raycaster=raycaster, rig=rig, **scenario_options))
+        # (with the scenario itself, once built, so that they need not build the scene again)
+        options = dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar, timing=timing,
+                       odometry=odometry, labels=labels, lidar_config=lidar_config, radar_rays=radar_rays,
+                       raycaster=raycaster, rig=rig)
         self.seed, self.sequence = int(seed), int(sequence)
         _single_threaded_blas()
         self.timing = _as(TimingConfig, timing, "timing")
@@ -116,6 +117,7 @@ class Simulator:
                 if need > _preset_duration(scenario):
                     scenario_options["duration"] = need + 0.5
             self.scenario = make_scenario(scenario, self.seed, self.sequence, **scenario_options)
+        self._spec = (self.scenario, options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
         if self.n_frames > n_max:

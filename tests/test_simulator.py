@@ -191,10 +191,11 @@ def test_frames_from_worker_processes_are_the_same_bytes():
     (STATE_BLOCK = 16) and come in the order asked for, equal to frame(j) byte for byte."""
     sim = Simulator("urban", seed=3, sequence=1, lidar=False, radar_rays={"az_step_deg": 1.0})
     order = [40, 41, 3, 17, 16, 15, 90, 91, 92]
-    got = list(sim.frames(order, workers=2))  # the first ones simulated here, while the workers start
-    # and every one from the workers:
-    got += list(frames_in_workers(sim, sim._spec, order, 2, STATE_BLOCK, local_until_ready=False))
-    assert [f.observation.index for f in got] == order + order
+    got = list(sim.frames(order, workers=2))
+    # the first ones simulated here while the workers start, and every one from the workers:
+    for local in (True, False):
+        got += list(frames_in_workers(sim, sim._spec, order, 2, STATE_BLOCK, local_until_ready=local))
+    assert [f.observation.index for f in got] == order * 3
     for f in got:
         ref = sim.frame(f.observation.index)
         assert f.radar.tobytes() == ref.radar.tobytes()
