@@ -25,7 +25,7 @@ class SceneHits:
 
     ray: np.ndarray  # (H,) index of the ray
     direction: np.ndarray  # (H, 3) unit direction of the ray
-    point: np.ndarray  # (H, 3)
+    point: np.ndarray | None  # (H, 3); None when cast with kinematics=False (the lidar needs none)
     distance: np.ndarray  # (H,)
     normal: np.ndarray  # (H, 3) unit, facing the ray
     object_index: np.ndarray  # (H,)
@@ -96,12 +96,12 @@ class SceneSensor:
         d = directions[ray]
         o = origins[ray] if np.ndim(origins) == 2 else np.asarray(origins)
         dist = hits.distance[ray]
-        point = o + dist[:, None] * d
         actor = hits.actor[ray]
         gface = self._face_offset[actor + 1] + hits.face[ray]
         obj = hits.object_index[ray]
-        if not kinematics:  # the lidar needs geometry and material only
-            return SceneHits(ray, d, point, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
+        if not kinematics:  # the lidar needs distances, normals and materials only
+            return SceneHits(ray, d, None, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
+        point = o + dist[:, None] * d
         H = len(ray)
         vel = np.zeros((H, 3))
         micro = np.zeros((H, 3))

@@ -292,7 +292,7 @@ class Simulator:
         dirs_world = self.lidar.directions[rays] @ R.T
         hits = self.sensor.cast(t, T_world_lidar[:3, 3], dirs_world, max_range=self.lidar.config.max_range_m,
                                 kinematics=False)
-        cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, dirs_world[hits.ray]))
+        cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, hits.direction))
         ray_index = np.arange(len(self.lidar))[rays][hits.ray]
         points, valid = self.lidar.measure(ray_index, hits.distance, cos_inc, hits.material, rng)
         return points, self.scenario.instance_of_object[hits.object_index[valid]]

@@ -209,11 +209,12 @@ class EmbreeCaster(RayCaster):
         if near.sum() > 4:
             # the rays' own cone (axis: their mean direction): actors wholly outside it are skipped
             # without a per-ray test (a sensor's rays cover a part of the sphere around it)
-            axis = d.sum(axis=0)
+            sample = d[:: max(1, len(d) // 64)]  # a quick look first: most of a lidar's rays span 360 deg
+            axis = sample.sum(axis=0)
             norm = np.linalg.norm(axis)
-            if norm > 1e-6 * len(d):
+            if norm > 1e-6 * len(sample) and (sample @ axis).min() > 0.0:
                 axis /= norm
-                cos_half = float((d32 @ axis.astype(np.float32)).min()) - 1e-3  # float32 margin
+                cos_half = float((d32 @ axis.astype(np.float32)).min()) - 1e-3  # all rays; float32 margin
                 if cos_half > 0.0:  # the cone is narrower than a half-space
                     half = np.arccos(min(cos_half, 1.0))
                     ang = np.arccos(np.clip((v @ axis) / np.maximum(dist, 1e-300), -1.0, 1.0))

@@ -78,14 +78,16 @@ class LidarModel:
         into :attr:`directions`), and the mask of those hits kept (inside the range limits)."""
         c = self.config
         valid = (distance >= c.min_range_m) & (distance <= c.max_range_m)
-        d = distance[valid]
+        if not valid.all():  # (usually every hit is in range: no copies then)
+            ray, distance, cos_incidence, material = ray[valid], distance[valid], cos_incidence[valid], material[valid]
+        d = distance
         n = len(d)
         if c.range_noise_m:
             d = d + c.range_noise_m * rng.standard_normal(n, dtype=np.float32)
-        refl = (255.0 * LIDAR_ALBEDO[material[valid]] * cos_incidence[valid]).astype(np.float32)
+        refl = (255.0 * LIDAR_ALBEDO[material] * cos_incidence).astype(np.float32)
         if c.reflectance_noise:
             refl *= 1.0 + c.reflectance_noise * rng.standard_normal(n, dtype=np.float32)
         out = np.empty((n, 4), dtype=np.float32)
-        out[:, :3] = self.directions[ray[valid]] * d[:, None]
+        out[:, :3] = self.directions[ray] * d[:, None]
         out[:, 3] = np.clip(refl, 1.0, 255.0)
         return out, valid
