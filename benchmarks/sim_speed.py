@@ -121,9 +121,9 @@ def main(argv=None) -> int:
         f"| bare Embree cast, radar rays (actors moved) | {n_radar} | {med['bare_radar']:.2f} | 1.00 | |",
         f"| radar returns (ideal radar: cast + exact v_r) | {n_radar} | {med['returns']:.2f} | "
         f"{med['returns'] / med['bare_radar']:.2f} | |",
-        f"| radar scan, default `vod` model | {n_radar} | {med['radar']:.2f} | "
-        f"{med['radar'] / med['bare_radar']:.2f} | <= 5 ms |",
-        f"| whole frame, radar only (`lidar=False`) | {n_radar} | {med['frame_radar_only']:.2f} | | |",
+        f"| radar scan, default `vod` model (its actor states evaluated alone) | {n_radar} | {med['radar']:.2f} | "
+        f"{med['radar'] / med['bare_radar']:.2f} | |",
+        f"| whole frame, radar only (`lidar=False`) | {n_radar} | {med['frame_radar_only']:.2f} | | <= 5 ms |",
         f"| whole frame with lidar | {n_radar + n_lidar} | {med['frame_full']:.1f} | | |",
         "",
         f"Radar-only simulator, whole runs of {args.run_frames} frames (`Simulator.frames`, median of "
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
         "| processes | frames/s | ms per frame | target |",
         "|---|---|---|---|",
         f"| 1 (`workers=1`) | {fps[1]:.0f} | {1000.0 / fps[1]:.2f} | |",
-        f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | >= 200 frames/s |",
+        f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | >= 200 frames/s on 2 cores |",
         f"| 2 (`workers=2`, from the first frame on) | {fps['2 steady']:.0f} | {1000.0 / fps['2 steady']:.2f} | |",
     ]
     text = "\n".join(lines) + "\n"
