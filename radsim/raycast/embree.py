@@ -56,18 +56,24 @@ def _plane_hits(r: dict, planes: np.ndarray, o: np.ndarray, d: np.ndarray, singl
     """Turn an Embree result into float64 hits on the rays ``o``, ``d`` (in the frame of
     ``planes``; one row per ray, or ``o`` one origin when ``single``).
 
-    ``planes`` is ``(F, 4)``: unit normal and offset ``c`` (``n.x = c``) of each face. The distance
-    is ``t = (c - n.o) / (n.d)``; rays nearly parallel to the plane keep Embree's float32 distance.
+    ``planes`` is ``(F, 4)``: unit normal and offset ``c`` (``n.x = c``) of each face.
     Returns ``(hit, face, t, n, nd)`` over all rays (``face`` 0 and ``t`` meaningless on misses)."""
     hit = r["geomID"] >= 0
     face = np.where(hit, r["primID"], 0)
-    plane = planes[face]
+    t, n, nd = _plane_distance(planes[face], o, d, r["tfar"], single)
+    return hit, face, t, n, nd
+
+
+def _plane_distance(plane: np.ndarray, o: np.ndarray, d: np.ndarray, tfar: np.ndarray, single: bool):
+    """float64 distance ``t = (c - n.o) / (n.d)`` along each ray to its hit face's plane (rows of
+    ``plane``: normal, offset); rays nearly parallel to the plane keep Embree's float32 ``tfar``.
+    Returns ``(t, n, nd)``."""
     n = plane[:, :3]
     nd = np.einsum("ij,ij->i", n, d)
     no = n @ o if single else np.einsum("ij,ij->i", n, o)
     ok = np.abs(nd) >= _MIN_COS
-    t = np.where(ok, (plane[:, 3] - no) / np.where(ok, nd, 1.0), r["tfar"])
-    return hit, face, np.maximum(t, 0.0), n, nd
+    t = np.where(ok, (plane[:, 3] - no) / np.where(ok, nd, 1.0), tfar)
+    return np.maximum(t, 0.0), n, nd
 
 
 def _against(n: np.ndarray, nd: np.ndarray) -> np.ndarray:
@@ -112,6 +118,7 @@ class EmbreeCaster(RayCaster):
         pad = 1e-6  # body boxes, a little padded
         self._actor_boxes = [(a.vertices.min(axis=0) - pad, a.vertices.max(axis=0) + pad) for a in scene.actors]
         self._merged = None  # rebuild mode: (embree scene, per-actor (normals, offsets)) or None
+        self._rotations = None  # (A, 3, 3) contiguous actor rotations, made when first needed
 
     # -- construction -------------------------------------------------------------------------
     def _build(self, vertices: np.ndarray, faces: np.ndarray):
@@ -127,7 +134,7 @@ class EmbreeCaster(RayCaster):
 
     def _actor_rotations(self) -> np.ndarray:
         """(A, 3, 3) contiguous rotations of the actor poses."""
-        if getattr(self, "_rotations", None) is None:
+        if self._rotations is None:
             self._rotations = np.ascontiguousarray(self.actor_poses[:, :3, :3])
         return self._rotations
 
@@ -275,12 +282,8 @@ class EmbreeCaster(RayCaster):
         db = np.concatenate([p[4] for p in parts])
         h = np.flatnonzero(face >= 0)
         actor, rows, face, ob, db = actor[h], rows[h], face[h], ob[h], db[h]
-        plane = self._actor_planes_all[self._actor_face_start[actor] + face]
-        n = plane[:, :3]
-        nd = np.einsum("ij,ij->i", n, db)
-        ok = np.abs(nd) >= _MIN_COS
-        t = np.where(ok, (plane[:, 3] - np.einsum("ij,ij->i", n, ob)) / np.where(ok, nd, 1.0), tfar[h])
-        t = np.maximum(t, 0.0)
+        t, n, nd = _plane_distance(self._actor_planes_all[self._actor_face_start[actor] + face], ob, db, tfar[h],
+                                   single=False)
         better = np.flatnonzero(t < best[rows])
         k = better[np.argsort(rows[better], kind="stable")]  # by ray, in actor order (nearly sorted: fast)
         new = np.ones(len(k), bool)
