@@ -166,11 +166,11 @@ class Simulator:
     def frames(self, indices=None, workers: int = 1):
         """Frames ``indices`` (default: all), in that order.
 
-        With ``workers > 1`` they are simulated in that many worker processes, a block of
+        With ``workers > 1`` they are simulated in that many spawned worker processes, a block of
         ``STATE_BLOCK`` consecutive frames per task, and yielded in order: the same frames, byte
         for byte, as :meth:`frame` gives (a frame depends only on seed, sequence and index). Each
-        worker builds its own copy of this simulator from the arguments it was made with (about
-        half a second: worth it for hundreds of frames).
+        worker builds its own copy of this simulator from its scenario and arguments (about half
+        a second: worth it for hundreds of frames). See :mod:`radsim.parallel`.
         """
         indices = range(self.n_frames) if indices is None else list(indices)
         for j in indices:
