@@ -344,3 +344,18 @@ def test_movers_never_overlap(name):
         assert len(movers) >= 3
         for i, fp in enumerate([ego] + movers):
             assert not too_close(fp, movers[i:], clearance=0.0).any(), (name, seed, i)
+
+
+def test_state_blocks_give_the_numbers_of_one_instant_at_a_time():
+    """The block-wise (vectorised) ego and actor states equal, bit for bit, the states evaluated
+    at one instant alone, so a frame does not depend on the block it was simulated in."""
+    sim = Simulator("urban", seed=2, lidar=False)
+    sim.frame(37)  # prefetches block 2 (frames 32-47)
+    for j in (32, 37, 47):
+        for t in (sim.clock.radar_capture_time(j), sim.clock.lidar_time(j)):
+            alone = sim.scenario.ego.state(t)
+            block = sim._ego_states[t]
+            for field in ("T_world_body", "velocity", "angular_velocity", "speed", "station"):
+                assert getattr(block, field).tobytes() == getattr(alone, field).tobytes(), (j, field)
+            for a, b in zip(sim.sensor._states[t], sim.scenario.actor_states(t)):
+                assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), j
