@@ -129,11 +129,16 @@ def main(argv=None) -> int:
         f"Radar-only simulator, whole runs of {args.run_frames} frames (`Simulator.frames`, median of "
         f"{args.repeats} runs; mean time per frame, state blocks included):",
         "",
-        "| processes | frames/s | ms per frame | target |",
-        "|---|---|---|---|",
-        f"| 1 (`workers=1`) | {fps[1]:.0f} | {1000.0 / fps[1]:.2f} | |",
-        f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | >= 200 frames/s on 2 cores |",
-        f"| 2 (`workers=2`, from the first frame on) | {fps['2 steady']:.0f} | {1000.0 / fps['2 steady']:.2f} | |",
+        "| processes | frames/s | ms per frame | ratio to the bare radar cast | target |",
+        "|---|---|---|---|---|",
+        f"| 1 (`workers=1`) | {fps[1]:.0f} | {1000.0 / fps[1]:.2f} | {1000.0 / fps[1] / med['bare_radar']:.2f} | |",
+        f"| 2 (`workers=2`, worker start included) | {fps[2]:.0f} | {1000.0 / fps[2]:.2f} | "
+        f"{1000.0 / fps[2] / med['bare_radar']:.2f} | >= 200 frames/s on 2 cores |",
+        f"| 2 (`workers=2`, from the first frame on) | {fps['2 steady']:.0f} | {1000.0 / fps['2 steady']:.2f} | "
+        f"{1000.0 / fps['2 steady'] / med['bare_radar']:.2f} | |",
+        "",
+        "The host's speed drifts by tens of percent over minutes (other VMs): compare the ratios to the "
+        "bare cast, measured in the same run, across runs.",
     ]
     text = "\n".join(lines) + "\n"
     print(text)
