@@ -274,6 +274,30 @@ def test_angle_peaks_limited_per_range_doppler_cell():
     assert set(det.object_index) == set(strongest)
 
 
+def test_one_angle_peak_fast_path_equals_the_general_selection():
+    """k = 1 on sorted groups takes a one-pass path; it must keep exactly the rows the general
+    (lexsort) selection keeps, ties included (the first row of equal powers)."""
+    from radsim.sensors.radar import _top_k_per_group
+
+    rng = np.random.default_rng(5)
+    group = np.sort(rng.integers(0, 300, 2000))
+    power = rng.integers(1, 6, 2000).astype(float)  # few distinct values: many ties
+    fast = _top_k_per_group(group, power, 1, 0.5)
+    # the general path: the same rows presented unsorted, then mapped back
+    perm = rng.permutation(len(group))
+    slow = np.zeros(len(group), bool)
+    slow[perm] = _top_k_per_group(group[perm], power[perm], 1, 0.5)
+    # ties are broken by row order, which the permutation changes: compare group maxima, one per group
+    assert fast.sum() == len(np.unique(group)) == slow.sum()
+    group_max = np.maximum.reduceat(power, np.flatnonzero(np.r_[True, group[1:] != group[:-1]]))
+    for sel in (fast, slow):
+        assert np.array_equal(group[sel], np.unique(group)) and np.array_equal(power[sel], group_max)
+    # without ties both paths pick the same rows
+    power = rng.random(2000)
+    slow[perm] = _top_k_per_group(group[perm], power[perm], 1, 0.5)
+    assert np.array_equal(_top_k_per_group(group, power, 1, 0.5), slow)
+
+
 # --- Doppler --------------------------------------------------------------------------------------
 def test_aliasing_folds_into_unambiguous_interval():
     v_max = 20.0

@@ -311,9 +311,10 @@ class RadarModel:
     def _cells(self, returns: RadarReturns, point_velocity, radar_velocity, need_v_point: bool) -> _Cells:
         """FoV cut, RCS, Doppler and the grouping of returns into resolution cells.
 
-        Returns are grouped by (cell, object): STATIC returns share one object (their body_xyz
-        is the world frame). Each group's power-weighted sums are taken in one sorted pass; the
-        cell is the sum of its groups and belongs to its strongest group.
+        Returns are grouped by (cell, object) with one sort of integer keys: STATIC returns share
+        one object (their body_xyz is the world frame). A cell's power is the sum of its groups'
+        and it belongs to its strongest group; after the angle-peak limit, the power-weighted
+        centroid and truth are summed over the returns of the kept cells only.
         """
         c = self.config
         xyz = np.asarray(returns.xyz, dtype=np.float64).reshape(-1, 3)
@@ -396,18 +397,18 @@ class RadarModel:
         sk = key[order]
         gstart = _run_starts(sk)
         ginv = np.empty(n, np.int64)
-        ginv[order] = np.repeat(np.arange(len(gstart)), np.diff(np.append(gstart, n)))  # group of each return
+        ginv[order] = _run_ids(gstart, n)  # group of each return
         gw = np.bincount(ginv, weights=w, minlength=len(gstart))  # power per group
         gcell = sk[gstart] // n_obj
         cstart = _run_starts(gcell)
-        cell_of_group = np.repeat(np.arange(len(cstart)), np.diff(np.append(cstart, len(gstart))))
-        cw = np.bincount(cell_of_group, weights=gw, minlength=len(cstart))  # power per cell
+        cell_of_group = _run_ids(cstart, len(gstart))
+        cell_power = np.bincount(cell_of_group, weights=gw, minlength=len(cstart))
         # the dominant (strongest) group of each cell, the first one on a tie
         dom = _first_max_per_run(gw, cstart)
         if c.max_angles_per_rd_cell is not None:
             # Angle finding resolves only a few peaks per range-Doppler cell: keep the strongest
             # angle cells of each (range, Doppler) pair, and none masked by the strongest one's sidelobes.
-            kept = np.flatnonzero(_top_k_per_group(gcell[cstart] // n_angle, cw, c.max_angles_per_rd_cell,
+            kept = np.flatnonzero(_top_k_per_group(gcell[cstart] // n_angle, cell_power, c.max_angles_per_rd_cell,
                                                    10.0 ** (-c.angle_sidelobe_db / 10.0)))
         else:
             kept = np.arange(len(cstart))
@@ -657,9 +658,14 @@ def _run_starts(sorted_keys: np.ndarray) -> np.ndarray:
     return np.flatnonzero(brk)
 
 
+def _run_ids(starts: np.ndarray, n: int) -> np.ndarray:
+    """(n,) the run number of every element, for runs beginning at ``starts`` (ascending, from 0)."""
+    return np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
+
+
 def _first_max_per_run(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """Index of the first maximum of ``values`` within each run ``starts[i]:starts[i + 1]``."""
-    run = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))
+    run = _run_ids(starts, len(values))
     cand = np.flatnonzero(values >= np.maximum.reduceat(values, starts)[run])
     return cand[_run_starts(run[cand])]
 
