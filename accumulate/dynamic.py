@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from radsim.frame import Labels
-from radsim.geometry import inv_T
+from radsim.geometry import inv_T, skew
 
 from .ego.base import retime_factor
 from .registry import build
@@ -94,17 +94,10 @@ def apply_per_point(xyz: np.ndarray, transforms: np.ndarray, which: np.ndarray) 
     return out
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    W = np.zeros(w.shape[:-1] + (3, 3))
-    W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    return W
-
-
 def _V(w: np.ndarray) -> np.ndarray:
     """SE(3) left Jacobian ``V(w) = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`` (series near 0)."""
     t = np.linalg.norm(w, axis=-1)[..., None, None]
-    W = _skew(w)
+    W = skew(w)
     small = t < 1e-4
     ts = np.where(small, 1.0, t)
     a = np.where(small, 0.5 - t ** 2 / 24, (1 - np.cos(ts)) / ts ** 2)
@@ -125,7 +118,7 @@ def scale_motions(T: np.ndarray, factor: float) -> np.ndarray:
     rho = np.linalg.solve(_V(w), t[..., None])[..., 0]
     w2, rho2 = w * factor, rho * factor
     a2 = np.linalg.norm(w2, axis=1)[:, None, None]
-    W2 = _skew(w2)
+    W2 = skew(w2)
     small = a2 < 1e-8
     a2s = np.where(small, 1.0, a2)
     out = np.tile(np.eye(4), (len(T), 1, 1))

@@ -97,6 +97,15 @@ def xyz_from_spherical(rng, az, el) -> np.ndarray:
     return np.stack([rng * ce * np.cos(az), rng * ce * np.sin(az), rng * np.sin(el)], axis=-1)
 
 
+def skew(w: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` cross-product matrices of ``(..., 3)`` vectors: ``skew(w) @ x == np.cross(w, x)``."""
+    w = np.asarray(w, dtype=np.float64)
+    W = np.zeros(w.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return W
+
+
 def point_velocity(v_origin: np.ndarray, omega: np.ndarray, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Rigid-body velocity of ``points``: ``v_origin + omega x (p - origin)`` (all in one frame)."""
     return v_origin + np.cross(omega, np.asarray(points, dtype=np.float64) - origin)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import apply_T, inv_T, xyz_from_spherical
+from .geometry import apply_T, inv_T, skew, xyz_from_spherical
 from .raycast import TriangleScene, make_caster
 from .scenario.meshes import PART_LEG_LEFT, PART_LEG_RIGHT, PART_WHEEL
 from .scenario.world import Scenario
@@ -115,7 +115,7 @@ class SceneSensor:
             a = actor[on_actor]
             Ta = T_act[a]
             rel = point[on_actor] - Ta[:, :3, 3]
-            vel[on_actor] = v_act[a] + np.einsum("nij,nj->ni", _skew(w_act)[a], rel)  # v + w x rel
+            vel[on_actor] = v_act[a] + np.einsum("nij,nj->ni", skew(w_act)[a], rel)  # v + w x rel
             body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
             spin, phase, rate = self.scenario.micro_motion(speed, station)
             micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], spin[a], phase[a], rate[a])
@@ -200,14 +200,6 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
         ray_az_step=np.deg2rad(rays.az_step_deg),
         ray_el_step=np.deg2rad(rays.el_step_deg),
     )
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """(A, 3, 3) cross-product matrices: ``_skew(w)[i] @ x == np.cross(w[i], x)``."""
-    W = np.zeros((len(w), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return W
 
 
 def _hip_height(mesh) -> float:
