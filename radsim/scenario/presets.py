@@ -221,19 +221,18 @@ def _populate_street(b, rng, route, layout, s_lo, s_hi, ego_s, duration, n_same,
                      ego_speed, lane_changes=0):
     """Mixed traffic on one street."""
     lanes = layout.lanes_per_direction
-    left = [lane_changes]  # lane changes still to hand out
-
     def same_direction():
+        nonlocal lane_changes  # the lane changes still to hand out
         lane = int(rng.integers(0, lanes))
         s = ego_s + rng.choice([-1, 1]) * rng.uniform(12, 70)
         shifts = []
-        change = bool(left[0] and lanes > 1 and rng.random() < 0.6)
+        change = bool(lane_changes and lanes > 1 and rng.random() < 0.6)
         if change:
             s_lc = s + rng.uniform(10, 60)
             shifts = [(s_lc, rng.uniform(30, 50), layout.lane_center(1 - lane))]
         car = add_car(b, rng, route, s, layout.lane_center(lane), ego_speed * rng.uniform(0.8, 1.25), 1, shifts=shifts)
         if car is not None and change:
-            left[0] -= 1
+            lane_changes -= 1
         return car
 
     def oncoming():
