@@ -47,10 +47,10 @@ def frames_in_workers(sim, spec, indices: list[int], workers: int, block: int,
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                initializer=_init_worker, initargs=(spec,))
     try:
-        ready = pool.submit(_ready)  # done once a worker has built its simulator
+        ready = pool.submit(_ready) if local_until_ready else None  # done once a worker has built its simulator
         pending = {}  # task number -> future
         for k, task in enumerate(tasks):
-            if ready.done() or not local_until_ready:
+            if ready is None or ready.done():
                 for m in range(k, min(len(tasks), k + 2 * workers)):
                     if m not in pending:
                         pending[m] = pool.submit(_simulate, tasks[m])
