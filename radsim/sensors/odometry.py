@@ -62,10 +62,10 @@ class Odometry:
         draws = np.array([
             np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, ODOMETRY_SENSOR_CODE, j)))
             .standard_normal(15) for j in range(n_frames)]).reshape(n_frames, 15)
-        self._drift = np.cumsum(draws[:, :6] * sig_drift * planar * np.sqrt(dt), axis=0)
-        self._white = draws[:, 6:12] * sig_white
+        drift = np.cumsum(draws[:, :6] * sig_drift * planar * np.sqrt(dt), axis=0)
+        white = draws[:, 6:12] * sig_white
         self._vel = draws[:, 12:15] * c.velocity_noise_mps
-        self._noise_T = T_from_vec6(self._drift + self._white)  # (n_frames, 4, 4) ego-frame pose errors
+        self._noise_T = T_from_vec6(drift + white)  # (n_frames, 4, 4) ego-frame pose errors
         self.n_frames = n_frames
 
     def _check(self, j):
