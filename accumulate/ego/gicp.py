@@ -67,11 +67,13 @@ class GicpEgo(EgoEstimator):
     ``downsampling_resolution`` (> 0), ``num_neighbors``, ``max_correspondence_distance``,
     ``coarse_correspondence_distance``,
     ``min_inliers``, ``min_inlier_fraction``, ``registration_type`` ("GICP"), ``max_iterations``,
-    ``num_threads``, ``init`` ("previous" or "identity"), ``retime``.
+    ``num_threads`` (default 1: small_gicp sums in thread order, so 2 threads give results that differ
+    in the last bits from run to run; 1 makes a score table reproducible), ``init`` ("previous" or
+    "identity"), ``retime``.
     """
 
     def __init__(self, sensor: str = "lidar", registration_type: str = "GICP", max_iterations: int = 20,
-                 num_threads: int = 2, init: str = "previous", retime: bool = True, **options) -> None:
+                 num_threads: int = 1, init: str = "previous", retime: bool = True, **options) -> None:
         if sensor not in DEFAULTS:
             raise ValueError(f"sensor must be 'lidar' or 'radar', got {sensor!r}")
         unknown = set(options) - set(DEFAULTS[sensor])
