@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from accumulate.detection.config import get_config
+from accumulate.detection.config import DetectorConfig
 from accumulate.detection.data import augment, collate
 from accumulate.detection.model import count_parameters
 from accumulate.detection.synthetic import make_frame
@@ -50,7 +50,7 @@ def _median_ms(fn, repeats: int) -> float:
 def bench(name: str, threads: int, repeats: int, data: list[dict]) -> dict:
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    cfg = get_config(name)
+    cfg = DetectorConfig.preset(name)
     det = Detector(cfg)
     det.model.eval()
     infer = _median_ms(lambda: det.predict([data[0]]), repeats)

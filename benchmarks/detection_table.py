@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from accumulate.detection.config import get_config
+from accumulate.detection.config import DetectorConfig
 from accumulate.detection.data import DetectionDataset
 from accumulate.detection.evaluate import CLASSES, EvalBoxes, evaluate, without_curves
 from accumulate.detection.io import detections_to_kitti, write_predictions
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    cfg = get_config(args.config)
+    cfg = DetectorConfig.preset(args.config)
     specs = [s.partition("=")[::2] for s in args.input]
     ceil = ceiling(args.data, specs[0][1], cfg, args.eval_split)
     results = {name: [] for name, _ in specs}

@@ -14,7 +14,8 @@ Problems are raised as :class:`ConfigError` (a ``ValueError``) naming the key pa
 spec file's check reports where in the file the problem is.
 
 A subclass declares its presets by overriding :meth:`Config._preset_table` (name -> field
-overrides of the defaults) and its checks in :meth:`Config.validate` with :func:`require`.
+overrides of the defaults) and its checks in :meth:`Config.validate` with :func:`require` (and
+:func:`finite` for numbers).
 """
 from __future__ import annotations
 
@@ -42,6 +43,27 @@ def require(ok: bool, key: str, problem: str) -> None:
     """Raise :class:`ConfigError` ``key: problem`` unless ``ok``."""
     if not ok:
         raise ConfigError(key, problem)
+
+
+def finite(value) -> bool:
+    """Whether ``value`` is a real, finite number (a bool, a string or None is not)."""
+    return (isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+            and bool(np.isfinite(value)))
+
+
+def require_matrix(value, key: str, shape: tuple[int, int], rigid: bool = False) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is a finite array of ``shape``; with ``rigid``,
+    a rigid transform too (rotation block orthonormal to 1e-5, as VoD prints them, det > 0, last row
+    0 0 0 1): poses are inverted with ``R^T``, which is only right for rigid ones."""
+    arr = np.asarray(value)
+    require(arr.shape == shape, key, f"must have shape {shape}, got {arr.shape}")
+    require(arr.dtype.kind in "iuf" and bool(np.all(np.isfinite(arr))), key, "must hold finite numbers")
+    if rigid:
+        R = arr[:3, :3]
+        err = float(np.abs(R @ R.T - np.eye(3)).max())
+        require(err <= 1e-5 and np.linalg.det(R) > 0, key,
+                f"rotation part is not a rotation (|R R^T - I| = {err:.2g}, det = {np.linalg.det(R):.3g})")
+        require(bool(np.all(arr[3] == (0, 0, 0, 1))), key, f"last row must be 0 0 0 1, got {arr[3].tolist()}")
 
 
 def plain(obj: Any) -> Any:
@@ -127,6 +149,16 @@ class Config:
         raise ConfigError(path, f"must be a preset name ({', '.join(cls.presets())}), a dict of "
                                 f"{cls.__name__} fields or a {cls.__name__}, got {type(value).__name__}")
 
+    def __eq__(self, other):
+        """Equality by value of the plain data. Dataclasses generate their own ``__eq__``, which
+        compares array fields element-wise and fails; configs holding arrays are declared
+        ``@dataclass(eq=False)`` and so compare with this one."""
+        if type(other) is not type(self):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # mutable, like every non-frozen dataclass
+
     def replace(self, **changes):
         """A copy with ``changes`` (validated)."""
         return dataclasses.replace(self, **changes)
@@ -148,7 +180,8 @@ class Config:
         """Convert a plain value to the type of field ``name`` (override for special fields).
 
         Nested configs come from dicts, arrays from lists (shaped like the default), tuples from
-        lists; everything else is taken as given and checked by :meth:`validate`.
+        lists (nested lists as nested tuples); everything else is taken as given and checked by
+        :meth:`validate`.
         """
         default = _default_of(cls, name)
         if isinstance(default, Config) and isinstance(value, dict):
@@ -159,8 +192,13 @@ class Config:
                 raise ConfigError(path, f"must have shape {default.shape}, got {arr.shape}")
             return arr
         if isinstance(default, tuple) and isinstance(value, list):
-            return tuple(value)
+            return _tuples(value)
         return value
+
+
+def _tuples(value):
+    """Lists as tuples, nested ones too (``[[3.9, 1.6], [0.8, 0.6]]`` -> a tuple of tuples)."""
+    return tuple(_tuples(v) if isinstance(v, list) else v for v in value)
 
 
 def _join(path: str, key: str) -> str:
@@ -179,4 +217,4 @@ def _default_of(cls, name: str):
     return _MISSING
 
 
-__all__ = ["Config", "ConfigError", "plain", "require"]
+__all__ = ["Config", "ConfigError", "finite", "plain", "require", "require_matrix"]

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from accumulate.detection import cli_detect, cli_evaluate, cli_train
-from accumulate.detection.config import get_config
+from accumulate.detection.config import DetectorConfig
 from accumulate.detection.data import DetectionDataset
 from accumulate.detection.evaluate import evaluate
 from accumulate.detection.io import detections_to_kitti, load_pairs, write_predictions
@@ -25,7 +25,7 @@ def tiny_config(**kw):
                 pfn_channels=16, batch_size=4, lr=0.01, bn_momentum=0.1,
                 flip_x=False, scale_range=[1.0, 1.0])  # no augmentation: the point is to overfit
     base.update(kw)
-    return get_config("slim", **base)
+    return DetectorConfig.preset("slim", **base)
 
 
 def test_voxelize_features_and_caps():

@@ -5,7 +5,7 @@ import json
 
 import torch
 
-from .config import PRESETS, get_config
+from .config import DetectorConfig
 from .data import DetectionDataset
 from .train import train
 
@@ -15,7 +15,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--radar", default="radar_5frames",
                         help="radar flavour under --data (radar, radar_3frames, radar_5frames) or a folder of "
                              "accumulated .bin files / a tree with training/velodyne (default radar_5frames)")
-    parser.add_argument("--config", default="slim", choices=sorted(PRESETS), help="model preset (default slim)")
+    parser.add_argument("--config", default="slim", choices=DetectorConfig.presets(),
+                        help="model preset (default slim)")
     parser.add_argument("--epochs", type=int, default=80)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--split", default=None, help="ImageSets split name (train, val, ...) or id-list file")
@@ -32,7 +33,7 @@ def run(args) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr)) if v is not None}
-    cfg = get_config(args.config, **overrides)
+    cfg = DetectorConfig.preset(args.config, **overrides)
     ds = DetectionDataset(args.data, cfg, radar=args.radar, split=args.split)
     if len(ds) == 0:
         print(f"train-detector: no labelled frames under {args.data} (radar {args.radar!r})")

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import Config, finite, require
 from ..frame import Labels, ObjectStates
 from ..geometry import apply_T, inv_T
 
@@ -17,23 +18,35 @@ LABELS_SENSOR_CODE = 4
 
 
 @dataclass
-class LabelConfig:
+class LabelConfig(Config):
+    """The annotated area and the label noise knobs (off by default).
+
+    A :class:`radsim.config.Config`: validated on construction (``ConfigError`` naming the field),
+    ``to_dict`` / ``from_dict``; one preset, ``"default"``.
+    """
+
     max_distance_m: float = 50.0  # VoD annotated area: within 50 m of the lidar
     camera_half_fov_deg: float = 32.0  # and at least partly inside +-32 deg (horizontal)
-    drop_probability: float = 0.0
-    center_sigma_m: float = 0.0
-    size_sigma_fraction: float = 0.0
+    drop_probability: float = 0.0  # each box dropped independently with this probability
+    center_sigma_m: float = 0.0  # Gaussian centre error (1 sigma per axis)
+    size_sigma_fraction: float = 0.0  # relative Gaussian size error (1 sigma)
 
     @property
     def noisy(self) -> bool:
         """Whether labels draw random numbers (any noise knob on)."""
         return self.drop_probability > 0 or self.center_sigma_m > 0 or self.size_sigma_fraction > 0
 
-    def validate(self):
-        if not 0 <= self.drop_probability <= 1:
-            raise ValueError(f"LabelConfig.drop_probability must be in [0, 1], got {self.drop_probability}")
-        if self.center_sigma_m < 0 or self.size_sigma_fraction < 0 or self.max_distance_m <= 0:
-            raise ValueError("LabelConfig: sigmas must be >= 0 and max_distance_m > 0")
+    def validate(self) -> None:
+        """Raise :class:`~radsim.config.ConfigError` naming the field and what is allowed."""
+        require(finite(self.max_distance_m) and self.max_distance_m > 0, "max_distance_m",
+                f"must be > 0 m, got {self.max_distance_m!r}")
+        require(finite(self.camera_half_fov_deg) and 0 < self.camera_half_fov_deg <= 90, "camera_half_fov_deg",
+                f"must be in (0, 90] deg, got {self.camera_half_fov_deg!r}")
+        require(finite(self.drop_probability) and 0 <= self.drop_probability <= 1, "drop_probability",
+                f"must be in [0, 1], got {self.drop_probability!r}")
+        for name in ("center_sigma_m", "size_sigma_fraction"):
+            v = getattr(self, name)
+            require(finite(v) and v >= 0, name, f"must be >= 0, got {v!r}")
 
 
 def box_corners(size: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import Config, finite, require
 from ..geometry import xyz_from_spherical
 
 # HDL-64E S3: upper block +2.0 .. -8.33 deg (1/3 deg apart), lower block -8.83 .. -24.33 deg (1/2 deg)
@@ -21,8 +22,12 @@ LIDAR_ALBEDO = np.array([0.12, 0.2, 0.35, 0.08, 0.5, 0.3, 0.25, 0.4])
 
 
 @dataclass
-class LidarConfig:
-    """HDL-64-like defaults; every field may be overridden."""
+class LidarConfig(Config):
+    """HDL-64-like defaults; every field may be overridden.
+
+    A :class:`radsim.config.Config`: validated on construction (``ConfigError`` naming the field),
+    ``to_dict`` / ``from_dict`` (``elevations_deg`` comes back as a tuple); one preset, ``"default"``.
+    """
 
     elevations_deg: tuple[float, ...] = field(default_factory=lambda: HDL64_ELEVATIONS_DEG)
     azimuth_step_deg: float = 0.35  # 1029 columns -> ~65.9k rays
@@ -37,20 +42,26 @@ class LidarConfig:
     rolling_sectors: int = 36
     rate_hz: float = 10.0
 
-    def validate(self):
-        if not (0 < self.azimuth_step_deg <= 10):
-            raise ValueError(f"LidarConfig.azimuth_step_deg must be in (0, 10], got {self.azimuth_step_deg}")
-        if len(self.elevations_deg) == 0 or any(abs(e) >= 90 for e in self.elevations_deg):
-            raise ValueError("LidarConfig.elevations_deg must be a non-empty list of angles in (-90, 90)")
-        if not (0 <= self.min_range_m < self.max_range_m):
-            raise ValueError(f"LidarConfig: need 0 <= min_range_m < max_range_m, got {self.min_range_m}, "
-                             f"{self.max_range_m}")
-        if self.range_noise_m < 0 or self.reflectance_noise < 0:
-            raise ValueError("LidarConfig: noise levels must be >= 0")
-        if self.sweep not in ("deskewed", "rolling"):
-            raise ValueError(f"LidarConfig.sweep must be 'deskewed' or 'rolling', got {self.sweep!r}")
-        if self.rolling_sectors < 1 or self.rate_hz <= 0:
-            raise ValueError("LidarConfig: rolling_sectors must be >= 1 and rate_hz > 0")
+    def validate(self) -> None:
+        """Raise :class:`~radsim.config.ConfigError` naming the field and what is allowed."""
+        require(finite(self.azimuth_step_deg) and 0 < self.azimuth_step_deg <= 10, "azimuth_step_deg",
+                f"must be in (0, 10] deg, got {self.azimuth_step_deg!r}")
+        el = self.elevations_deg
+        require(isinstance(el, (tuple, list, np.ndarray)) and len(el) > 0, "elevations_deg",
+                f"must be a non-empty sequence of beam angles in deg, got {el!r}")
+        bad = [e for e in el if not (finite(e) and abs(e) < 90)]
+        require(not bad, "elevations_deg", f"beam angles must lie in (-90, 90) deg, got {', '.join(map(repr, bad))}")
+        require(finite(self.min_range_m) and self.min_range_m >= 0, "min_range_m",
+                f"must be >= 0 m, got {self.min_range_m!r}")
+        require(finite(self.max_range_m) and self.max_range_m > self.min_range_m, "max_range_m",
+                f"must be > min_range_m ({self.min_range_m} m), got {self.max_range_m!r}")
+        for name in ("range_noise_m", "reflectance_noise"):
+            v = getattr(self, name)
+            require(finite(v) and v >= 0, name, f"must be >= 0, got {v!r}")
+        require(self.sweep in ("deskewed", "rolling"), "sweep", f"must be 'deskewed' or 'rolling', got {self.sweep!r}")
+        require(finite(self.rolling_sectors) and float(self.rolling_sectors).is_integer() and self.rolling_sectors >= 1,
+                "rolling_sectors", f"must be a whole number >= 1, got {self.rolling_sectors!r}")
+        require(finite(self.rate_hz) and self.rate_hz > 0, "rate_hz", f"must be > 0 Hz, got {self.rate_hz!r}")
 
 
 class LidarModel:
@@ -58,7 +69,7 @@ class LidarModel:
 
     def __init__(self, config: LidarConfig | None = None):
         self.config = config or LidarConfig()
-        self.config.validate()
+        self.config.validate()  # again: a field may have been assigned since construction
         el = np.deg2rad(np.asarray(self.config.elevations_deg, dtype=np.float64))
         n_az = int(round(360.0 / self.config.azimuth_step_deg))
         az = np.arange(n_az) * (2 * np.pi / n_az) - np.pi

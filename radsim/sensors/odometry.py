@@ -14,14 +14,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import Config, finite, require, require_matrix
 from ..frame import Poses
 from ..geometry import T_from_vec6, T_from_xyz_rpy
 
 ODOMETRY_SENSOR_CODE = 3
 
 
-@dataclass
-class OdometryConfig:
+# eq=False: Config's value equality (dataclass equality would compare the arrays element-wise)
+@dataclass(eq=False)
+class OdometryConfig(Config):
+    """The odometry noise model and the fixed frame offsets (odom -> map -> UTM).
+
+    A :class:`radsim.config.Config`: validated on construction (``ConfigError`` naming the field),
+    ``to_dict`` / ``from_dict`` (the transforms come back as arrays). Presets: ``"default"`` (the
+    noise below) and ``"none"`` (exact poses and velocity).
+    """
+
     white_trans_m: float = 0.01  # per-frame jitter of the reported position (1 sigma per axis)
     white_rot_deg: float = 0.03
     drift_trans_m_per_sqrt_s: float = 0.01  # random walk: 1 cm after 1 s, 4.5 cm after 20 s
@@ -32,25 +41,27 @@ class OdometryConfig:
     T_utm_map: np.ndarray = field(default_factory=lambda: T_from_xyz_rpy([594300.0, 5761800.0, 0.0], [0, 0, 0.0195]))
 
     @classmethod
-    def preset(cls, name: str) -> "OdometryConfig":
-        if name == "default":
-            return cls()
-        if name == "none":
-            return cls(0.0, 0.0, 0.0, 0.0, 0.0)
-        raise ValueError(f"unknown odometry preset {name!r}; choose 'default' or 'none' (or pass an OdometryConfig)")
+    def _preset_table(cls) -> dict[str, dict]:
+        return {"default": {}, "none": {name: 0.0 for name in _NOISE_FIELDS}}
 
-    def validate(self):
-        vals = (self.white_trans_m, self.white_rot_deg, self.drift_trans_m_per_sqrt_s,
-                self.drift_rot_deg_per_sqrt_s, self.velocity_noise_mps)
-        if any(v < 0 for v in vals):
-            raise ValueError(f"OdometryConfig: noise levels must be >= 0, got {vals}")
+    def validate(self) -> None:
+        """Raise :class:`~radsim.config.ConfigError` naming the field and what is allowed."""
+        for name in _NOISE_FIELDS:
+            v = getattr(self, name)
+            require(finite(v) and v >= 0, name, f"must be a noise level >= 0, got {v!r}")
+        require_matrix(self.T_map_odom, "T_map_odom", (4, 4), rigid=True)
+        require_matrix(self.T_utm_map, "T_utm_map", (4, 4), rigid=True)
+
+
+_NOISE_FIELDS = ("white_trans_m", "white_rot_deg", "drift_trans_m_per_sqrt_s", "drift_rot_deg_per_sqrt_s",
+                 "velocity_noise_mps")
 
 
 class Odometry:
     """Noisy odometry of one sequence of ``n_frames`` frames ``dt`` apart."""
 
     def __init__(self, config: OdometryConfig, seed: int, sequence: int, n_frames: int, dt: float):
-        config.validate()
+        config.validate()  # again: a field may have been assigned since construction
         self.config = config
         c = config
         sig_drift = np.array([c.drift_trans_m_per_sqrt_s] * 3 + [np.deg2rad(c.drift_rot_deg_per_sqrt_s)] * 3)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import Config, finite, require, require_matrix
 from ..frame import Calibration
 from ..geometry import inv_T, make_T
 
@@ -39,15 +40,31 @@ def _orthonormalise(T: np.ndarray) -> np.ndarray:
     return make_T(u @ vt, T[:3, 3])
 
 
-@dataclass
-class SensorRig:
-    """Sensor extrinsics relative to the ego frame, and the camera intrinsics."""
+# eq=False: Config's value equality (dataclass equality would compare the arrays element-wise)
+@dataclass(eq=False)
+class SensorRig(Config):
+    """Sensor extrinsics relative to the ego frame, and the camera intrinsics.
+
+    A :class:`radsim.config.Config`: validated on construction (``ConfigError`` naming the field:
+    the transforms must be rigid, ``P2`` 3 x 4), ``to_dict`` / ``from_dict`` (matrices come back as
+    arrays, ``image_size`` as a tuple); one preset, ``"default"`` (VoD's calibration).
+    """
 
     T_ego_lidar: np.ndarray = field(default_factory=lambda: make_T(t=[1.0, 0.0, 1.9]))
     T_camera_lidar: np.ndarray = field(default_factory=lambda: _orthonormalise(VOD_T_CAMERA_LIDAR))
     T_camera_radar: np.ndarray = field(default_factory=lambda: _orthonormalise(VOD_T_CAMERA_RADAR))
     P2: np.ndarray = field(default_factory=lambda: VOD_P2.copy())
-    image_size: tuple[int, int] = VOD_IMAGE_SIZE
+    image_size: tuple[int, int] = VOD_IMAGE_SIZE  # width, height (px)
+
+    def validate(self) -> None:
+        """Raise :class:`~radsim.config.ConfigError` naming the field and what is allowed."""
+        for name in ("T_ego_lidar", "T_camera_lidar", "T_camera_radar"):
+            require_matrix(getattr(self, name), name, (4, 4), rigid=True)
+        require_matrix(self.P2, "P2", (3, 4))
+        size = self.image_size
+        require(isinstance(size, (tuple, list)) and len(size) == 2
+                and all(finite(v) and float(v).is_integer() and v > 0 for v in size), "image_size",
+                f"must be (width, height) in whole pixels > 0, got {size!r}")
 
     @property
     def T_ego_camera(self) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Capture and delivery timing: the radar captures at ~13 Hz, frames are delivered at the lidar's 10 Hz.
 
 View-of-Delft builds each frame around a lidar sweep (10 Hz) and attaches the radar scan nearest
-in time, within 0.04 s (``shared/reference/vod-format.md``). The radar runs free at ~13 Hz, so
+in time, within 0.04 s (``docs/radar.md``, section Timing). The radar runs free at ~13 Hz, so
 consecutive delivered radar scans are one or two radar periods apart (77 or 154 ms) while the
 frames, and the poses attached to them, are exactly 100 ms apart. :class:`Clock` reproduces this
 schedule with exact times, so that methods can be scored against the true capture instants.
@@ -32,6 +32,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..config import Config, finite, require
+
 CLOCK_SENSOR_CODE = 5  #: sensor code of the clock in the per-(sequence, sensor, index) seed split
 
 POSE_TIMINGS = ("delivery", "radar", "lidar", "odometry")
@@ -46,8 +48,12 @@ class NoRadarScanError(ValueError):
 
 
 @dataclass
-class TimingConfig:
+class TimingConfig(Config):
     """Sensor rates and the frame-assembly rule. Defaults reproduce View-of-Delft.
+
+    A :class:`radsim.config.Config`: validated on construction (a bad value raises
+    ``ConfigError`` naming the field, e.g. ``radar_rate_hz: must be a positive finite rate in Hz,
+    got -1``), ``to_dict`` / ``from_dict``; one preset, ``"default"``.
 
     Attributes:
         radar_rate_hz: native radar scan rate. Default 13.0 (ZF FRGen21 in VoD, ~13 Hz).
@@ -92,36 +98,33 @@ class TimingConfig:
     expose_radar_timestamp: bool = False
 
     def validate(self) -> None:
-        """Raise ``ValueError`` with what is allowed when the configuration cannot work."""
+        """Raise :class:`~radsim.config.ConfigError` naming the field and what is allowed."""
         for name in ("radar_rate_hz", "lidar_rate_hz", "odometry_rate_hz"):
             v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"TimingConfig.{name} must be a positive finite rate in Hz, got {v!r}")
+            require(finite(v) and v > 0, name, f"must be a positive finite rate in Hz, got {v!r}")
         for name in ("radar_phase_s", "lidar_timestamp_error_s", "odometry_phase_s"):
-            if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"TimingConfig.{name} must be finite, got {getattr(self, name)!r}")
-        if not (np.isfinite(self.radar_jitter_s) and self.radar_jitter_s >= 0):
-            raise ValueError(f"TimingConfig.radar_jitter_s must be >= 0, got {self.radar_jitter_s!r}")
-        if self.radar_jitter_s > 0.25 / self.radar_rate_hz:
-            raise ValueError(
-                f"TimingConfig.radar_jitter_s={self.radar_jitter_s} s is over a quarter of the radar "
-                f"period ({0.25 / self.radar_rate_hz:.4f} s): captures would reorder; use a smaller jitter")
-        if not (np.isfinite(self.lidar_jitter_s) and 0 <= self.lidar_jitter_s <= 0.25 / self.lidar_rate_hz):
-            raise ValueError(f"TimingConfig.lidar_jitter_s must be in [0, {0.25 / self.lidar_rate_hz:.4f}] s "
-                             f"(a quarter of the lidar period), got {self.lidar_jitter_s!r}")
-        if self.pose_timing not in POSE_TIMINGS:
-            raise ValueError(f"TimingConfig.pose_timing must be one of {POSE_TIMINGS}, got {self.pose_timing!r}")
-        if self.odometry_reference not in ODOMETRY_REFERENCES:
-            raise ValueError(f"TimingConfig.odometry_reference must be one of {ODOMETRY_REFERENCES}, "
-                             f"got {self.odometry_reference!r}")
+            v = getattr(self, name)
+            require(finite(v), name, f"must be a finite time in s, got {v!r}")
+        require(finite(self.radar_jitter_s) and self.radar_jitter_s >= 0, "radar_jitter_s",
+                f"must be >= 0 s, got {self.radar_jitter_s!r}")
+        require(self.radar_jitter_s <= 0.25 / self.radar_rate_hz, "radar_jitter_s",
+                f"{self.radar_jitter_s} s is over a quarter of the radar period "
+                f"({0.25 / self.radar_rate_hz:.4f} s): captures would reorder; use a smaller jitter")
+        require(finite(self.lidar_jitter_s) and 0 <= self.lidar_jitter_s <= 0.25 / self.lidar_rate_hz,
+                "lidar_jitter_s", f"must be in [0, {0.25 / self.lidar_rate_hz:.4f}] s (a quarter of the lidar "
+                                  f"period), got {self.lidar_jitter_s!r}")
+        require(self.pose_timing in POSE_TIMINGS, "pose_timing",
+                f"must be one of {', '.join(POSE_TIMINGS)}, got {self.pose_timing!r}")
+        require(self.odometry_reference in ODOMETRY_REFERENCES, "odometry_reference",
+                f"must be one of {', '.join(ODOMETRY_REFERENCES)}, got {self.odometry_reference!r}")
+        require(isinstance(self.expose_radar_timestamp, (bool, np.bool_)), "expose_radar_timestamp",
+                f"must be true or false, got {self.expose_radar_timestamp!r}")
         worst = worst_case_offset(self.radar_rate_hz, self.lidar_rate_hz, self.radar_phase_s)
-        if not (self.tolerance_s >= worst - 1e-12):
-            raise ValueError(
-                f"TimingConfig.tolerance_s={self.tolerance_s} s is impossible for radar {self.radar_rate_hz} Hz, "
-                f"lidar {self.lidar_rate_hz} Hz, phase {self.radar_phase_s} s: some delivery ticks are "
-                f"{worst:.6f} s from the nearest capture. Allowed: tolerance_s >= {worst:.6f} s "
-                f"(half the radar period, {0.5 / self.radar_rate_hz:.6f} s, suffices for any phase), "
-                f"or a higher radar rate")
+        require(finite(self.tolerance_s) and self.tolerance_s >= worst - 1e-12, "tolerance_s",
+                f"{self.tolerance_s!r} s is impossible for radar {self.radar_rate_hz} Hz, lidar "
+                f"{self.lidar_rate_hz} Hz, phase {self.radar_phase_s} s: some delivery ticks are {worst:.6f} s "
+                f"from the nearest capture. Allowed: tolerance_s >= {worst:.6f} s (half the radar period, "
+                f"{0.5 / self.radar_rate_hz:.6f} s, suffices for any phase), or a higher radar rate")
 
 
 def worst_case_offset(radar_rate_hz: float, lidar_rate_hz: float, radar_phase_s: float = 0.0) -> float:
@@ -147,14 +150,14 @@ class Clock:
     ``(config, seed, sequence, j)``: frames can be asked for in any order.
 
     Args:
-        config: the timing configuration (validated here).
+        config: the timing configuration (default ``TimingConfig()``).
         seed: the dataset seed.
         sequence: the sequence (clip) index; part of the seed split.
     """
 
     def __init__(self, config: TimingConfig | None = None, seed: int = 0, sequence: int = 0):
         self.config = TimingConfig() if config is None else config
-        self.config.validate()
+        self.config.validate()  # again: a field may have been assigned since construction
         if int(seed) < 0 or int(sequence) < 0:
             raise ValueError(f"seed and sequence must be >= 0, got seed={seed}, sequence={sequence}")
         self.seed = int(seed)
