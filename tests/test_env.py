@@ -239,3 +239,34 @@ def test_example_runs():
                          env={**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])})
     assert out.returncode == 0, out.stderr
     assert "mean reward" in out.stdout
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    """``python -c code`` in a fresh interpreter (nothing imported yet), this checkout first on the path."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": path})
+
+
+@pytest.mark.parametrize("code", [
+    # reading frames does not import gymnasium
+    "import radsim.frame, sys; assert 'gymnasium' not in sys.modules",
+    "import radsim, sys; assert 'gymnasium' not in sys.modules",
+    # the ids exist whichever of the two is imported first, also through a submodule import
+    "import gymnasium, radsim; assert gymnasium.make('radsim/Urban-v0', frames=2).unwrapped.scenario == 'urban'",
+    "import radsim, gymnasium; assert gymnasium.make('radsim/Urban-v0', frames=2).unwrapped.scenario == 'urban'",
+    "import radsim.frame; from gymnasium import spaces; import gymnasium; "
+    "assert gymnasium.spec('radsim/Intersection-v0').kwargs == {'scenario': 'intersection'}",
+    # gymnasium's own module:id form imports radsim for the caller
+    "import gymnasium; assert gymnasium.make('radsim:radsim/Straight-v0', frames=2).unwrapped.scenario == 'straight'",
+])
+def test_registration_in_either_import_order_and_frames_without_gymnasium(code):
+    out = _python(code)
+    assert out.returncode == 0, out.stderr
+
+
+def test_registration_hook_leaves_sys_meta_path_once_used():
+    out = _python("import sys, radsim; hooks = lambda: [f for f in sys.meta_path if type(f).__module__ == 'radsim'];"
+                  "assert len(hooks()) == 1; import gymnasium; assert hooks() == [];"
+                  "assert 'radsim/Urban-v0' in gymnasium.registry")
+    assert out.returncode == 0, out.stderr
