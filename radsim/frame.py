@@ -29,6 +29,45 @@ VOD_CLASSES = (
 )
 
 
+# --- compact reprs ---------------------------------------------------------------------------
+# Frames hold ~10^5 numbers; their reprs give shapes, counts and times only (one to three
+# lines), so that print(frame) and a debugger's variable view stay readable.
+def _shape(a) -> str:
+    """``"312 x 7"`` for an array, ``"none"`` for None."""
+    if a is None:
+        return "none"
+    shape = np.shape(a)
+    return " x ".join(map(str, shape)) if shape else "scalar"
+
+
+def _class_counts(cls, most: int = 4) -> str:
+    """``"Car 5, Pedestrian 3"``: the classes by count (ties by name), the ``most`` commonest."""
+    names, counts = np.unique(np.asarray(cls).astype(str), return_counts=True)
+    order = sorted(range(len(names)), key=lambda i: (-counts[i], names[i]))
+    parts = [f"{names[i]} {counts[i]}" for i in order[:most]]
+    if len(order) > most:
+        rest = len(order) - most
+        parts.append(f"{rest} more class{'' if rest == 1 else 'es'}")
+    return ", ".join(parts)
+
+
+def _boxes(n: int, cls, one: str = "label", many: str = "labels") -> str:
+    """``"9 labels (Car 5, Cyclist 4)"``."""
+    return f"{n} {one if n == 1 else many}" + (f" ({_class_counts(cls)})" if n else "")
+
+
+def _translation(T) -> str:
+    """``"(1.00, 0.00, 1.90) m"``: the translation of a 4 x 4 transform."""
+    t = np.asarray(T, dtype=np.float64)
+    if t.shape != (4, 4):
+        return f"shape {t.shape}"
+    return "(" + ", ".join(f"{v:.2f}" for v in t[:3, 3]) + ") m"
+
+
+def _seconds(t) -> str:
+    return "none" if t is None else f"{float(t):.4f} s"
+
+
 @dataclass
 class Calibration:
     """Extrinsics and the camera projection as VoD's calib files give them."""
@@ -43,6 +82,11 @@ class Calibration:
 
         return inv_T(self.T_camera_lidar) @ self.T_camera_radar
 
+    def __repr__(self) -> str:
+        fx = float(np.asarray(self.P2)[0, 0]) if np.shape(self.P2) == (3, 4) else float("nan")
+        return (f"{type(self).__name__}(radar at {_translation(self.T_camera_radar)} and lidar at "
+                f"{_translation(self.T_camera_lidar)} in the camera frame, P2 fx {fx:.1f} px)")
+
 
 @dataclass
 class Poses:
@@ -51,6 +95,10 @@ class Poses:
     T_odom_camera: np.ndarray  # (4, 4)
     T_map_camera: np.ndarray  # (4, 4)
     T_utm_camera: np.ndarray  # (4, 4)
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(camera at {_translation(self.T_odom_camera)} in odom, "
+                f"{_translation(self.T_map_camera)} in map, {_translation(self.T_utm_camera)} in UTM)")
 
 
 @dataclass
@@ -69,6 +117,9 @@ class Labels:
 
     def __len__(self) -> int:
         return len(self.track_id)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({_boxes(len(self), self.cls, 'box', 'boxes')})"
 
     @classmethod
     def empty(cls) -> "Labels":
@@ -96,6 +147,18 @@ class Observation:
     radar_timestamp: float | None = None  # the radar's own capture stamp, only if exposed
     frame_id: str | None = None  # VoD 5-digit frame number when read from / written to disk
 
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._where()}; {self._contents()})"
+
+    def _where(self) -> str:
+        fid = "" if self.frame_id is None else f", frame {self.frame_id}"
+        return f"sequence {self.sequence}, index {self.index}, t {_seconds(self.timestamp)}{fid}"
+
+    def _contents(self) -> str:
+        stamp = "" if self.radar_timestamp is None else f", radar stamp {_seconds(self.radar_timestamp)}"
+        return (f"radar {_shape(self.radar)}, lidar {_shape(self.lidar)}, "
+                f"{_boxes(len(self.labels), self.labels.cls)}{stamp}")
+
 
 @dataclass
 class ObjectStates:
@@ -110,6 +173,9 @@ class ObjectStates:
 
     def __len__(self) -> int:
         return len(self.track_id)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({_boxes(len(self), self.cls, 'object', 'objects')})"
 
     def index_of(self, track_ids: np.ndarray) -> np.ndarray:
         """Row of each track id (-1 where absent)."""
@@ -142,6 +208,19 @@ class Truth:
     # with a rolling sweep each point is in the lidar frame of its own firing time
     lidar_point_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._summary()})"
+
+    def _summary(self) -> str:
+        inst = np.asarray(self.radar_instance)
+        kinds = [("on objects", int((inst >= 0).sum())), ("static", int((inst == STATIC).sum())),
+                 ("false alarms", int((inst == FALSE_ALARM).sum())), ("ghosts", int((inst == GHOST).sum()))]
+        radar = ", ".join(f"{what} {n}" for what, n in kinds if n)
+        n_obj = len(self.objects)
+        return (f"radar captured at {_seconds(self.radar_capture_time)}: {len(inst)} points"
+                + (f" ({radar})" if radar else "") + f"; lidar at {_seconds(self.lidar_time)}: "
+                f"{len(np.asarray(self.lidar_instance))} points; {n_obj} object{'' if n_obj == 1 else 's'}")
+
 
 @dataclass
 class Frame:
@@ -149,6 +228,12 @@ class Frame:
 
     observation: Observation
     truth: Truth | None = None
+
+    def __repr__(self) -> str:
+        obs = self.observation
+        truth = "none (real data)" if self.truth is None else self.truth._summary()
+        return (f"{type(self).__name__}({obs._where()}\n  observation: {obs._contents()}\n"
+                f"  truth: {truth})")
 
     # Read-through accessors so that ``frame.radar`` works as in VoD code.
     @property
