@@ -1,15 +1,34 @@
 """Shared test fixtures."""
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-VOD_EXAMPLE = ROOT.parent / "shared" / "vod_example"
+#: where the three real VoD example frames (00549, 01047, 01201) are looked for: this variable,
+#: else ../shared/vod_example beside the project (the development checkout's layout)
+VOD_EXAMPLE_VARIABLE = "RADSIM_VOD_EXAMPLE"
+SHARED_VOD_EXAMPLE = ROOT.parent / "shared" / "vod_example"
+
+
+def vod_example_path() -> Path:
+    """The folder the real VoD example frames are read from (it may not exist)."""
+    given = os.environ.get(VOD_EXAMPLE_VARIABLE)
+    return Path(given).expanduser() if given else SHARED_VOD_EXAMPLE
 
 
 @pytest.fixture(scope="session")
 def vod_example() -> Path:
-    """The three real VoD frames in ../shared/vod_example (skipped where that folder is absent)."""
-    if not (VOD_EXAMPLE / "radar" / "training" / "velodyne").is_dir():
-        pytest.skip(f"real VoD example frames not found at {VOD_EXAMPLE} (a user's clone has no ../shared)")
-    return VOD_EXAMPLE
+    """The three real VoD frames (skipped where they are absent, as in a user's clone).
+
+    A folder named by ``RADSIM_VOD_EXAMPLE`` that is not a VoD tree fails the tests instead: the
+    user asked for them to run.
+    """
+    root = vod_example_path()
+    if not (root / "radar" / "training" / "velodyne").is_dir():
+        if os.environ.get(VOD_EXAMPLE_VARIABLE):
+            pytest.fail(f"{VOD_EXAMPLE_VARIABLE}={root}: no radar/training/velodyne there; point it at a folder "
+                        f"holding the VoD example frames 00549, 01047, 01201 in VoD's layout (lidar/, radar/)")
+        pytest.skip(f"real VoD example frames not found: set {VOD_EXAMPLE_VARIABLE} to a folder holding VoD "
+                    f"frames 00549, 01047, 01201 (lidar/, radar/), or place them at {SHARED_VOD_EXAMPLE}")
+    return root

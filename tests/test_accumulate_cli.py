@@ -65,9 +65,9 @@ def test_accumulate_cli_on_generated_tree(tmp_path):
     ("score_dataset.py", ["--frames", "4", "--sequences", "1", "--scans", "3"]),
     ("accumulate_vod.py", []),
 ])
-def test_examples_run(script, args, tmp_path, monkeypatch, capsys):
-    if script == "accumulate_vod.py" and not (ROOT.parent / "shared" / "vod_example").is_dir():
-        pytest.skip("no ../shared/vod_example")
+def test_examples_run(script, args, tmp_path, monkeypatch, capsys, request):
+    if script == "accumulate_vod.py":  # the real frames, wherever conftest finds them (or skipped)
+        args = args + ["--data", str(request.getfixturevalue("vod_example"))]
     monkeypatch.setattr(sys, "argv", [script, "--out", str(tmp_path / "o")] + args)
     with pytest.raises(SystemExit) as e:
         runpy.run_path(str(ROOT / "examples" / script), run_name="__main__")

@@ -1,7 +1,9 @@
-"""VodDataset on the real example frames, the truth sidecar, and malformed trees."""
+"""VodDataset on the real example frames, on generated trees (splits, stacks, clips, broken
+trees and radsim.json), and the truth sidecar."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import zipfile
 
@@ -80,51 +82,127 @@ def test_clip_split_by_frame_gap_and_pose_jump(vod_copy):
     assert [(f.sequence, f.index, f.timestamp) for f in one] == [(0, 0, 0.0), (0, 1, 0.1), (0, 2, 0.2)]
 
 
-def test_unlabelled_frame_and_split(vod_copy):
-    (vod_copy / "lidar/training/label_2/01047.txt").unlink()
-    (vod_copy / "lidar/ImageSets").mkdir()
-    (vod_copy / "lidar/ImageSets/test.txt").write_text("01047\n")
-    ds = VodDataset(vod_copy, lidar=False)
+# ------------------------------------------------------------------------------ generated trees
+# The loader's behaviour on a well-formed or broken tree needs no real data: a small tree written by
+# `radsim generate` (two sequences of six frames, numbers 00000-00005 and 00009-00014, the first
+# in ImageSets train, the second in test) runs in any clone.
+GEN_IDS = [f"{n:05d}" for n in (*range(0, 6), *range(9, 15))]
+
+
+@pytest.fixture(scope="session")
+def _generated(tmp_path_factory):
+    from radsim.datasets.generate import generate
+
+    root = tmp_path_factory.mktemp("generated") / "tree"
+    generate(root, scenario="straight", sequences=2, frames=6, gap=3, lidar=False, progress=False)
+    return root
+
+
+@pytest.fixture
+def tree(_generated, tmp_path):
+    """A writable copy of the generated tree."""
+    dst = tmp_path / "tree"
+    shutil.copytree(_generated, dst)
+    return dst
+
+
+def test_unlabelled_frame_and_splits(tree):
+    (tree / "lidar/training/label_2/00001.txt").unlink()
+    ds = VodDataset(tree, lidar=False)
+    assert ds.frame_ids == GEN_IDS
     assert [ds.has_labels(i) for i in range(3)] == [True, False, True]
     assert len(ds[1].labels) == 0
-    test = VodDataset(vod_copy, lidar=False, split="test")
-    assert test.frame_ids == ["01047"]
+    # the generator's split files (lidar/ImageSets, as VoD): by sequence
+    assert VodDataset(tree, lidar=False, split="train").frame_ids == GEN_IDS[:6]
+    assert VodDataset(tree, lidar=False, split="test").frame_ids == GEN_IDS[6:]
+    assert VodDataset(tree, lidar=False, split="val").frame_ids == []  # round(0.15 * 2) = 0 sequences
+    # a hand-written list: any order, duplicates read once, frames in number order
+    (tree / "lidar/ImageSets/val.txt").write_text("00010\n00001\n\n00010\n")
+    val = VodDataset(tree, lidar=False, split="val")
+    assert val.frame_ids == ["00001", "00010"]
+    assert [(f.sequence, f.timestamp) for f in val] == [(0, 0.1), (1, 0.1)]  # from radsim.json
 
 
-def test_stacked_radar_folder(vod_copy):
-    """radar_5frames is read from its own folder with the radar calib of radar/."""
-    folder = vod_copy / "radar_5frames/training/velodyne"
-    folder.mkdir(parents=True)
-    for fid in REAL_IDS:
-        a = vf.read_bin(vod_copy / f"radar/training/velodyne/{fid}.bin", 7)
-        b = a.copy()
-        b[:, 6] = -1
-        vf.write_bin(folder / f"{fid}.bin", np.vstack([a, b]))
-    ds = VodDataset(vod_copy, radar="radar_5frames", lidar=False)
-    r = ds[0].radar
-    assert len(r) == 2 * 322 and set(np.unique(r[:, 6])) == {-1.0, 0.0}
+@pytest.mark.parametrize("content, problem", [
+    ("00001\nabc\n", "val.txt: not a 5-digit frame id: 'abc'"),
+    ("00001\n00099\n00098\n", "val.txt: 2 listed frames have no radar file, e.g. 00099"),
+    (None, "val.txt: missing file"),
+])
+def test_split_file_errors_name_the_file(tree, content, problem):
+    path = tree / "lidar/ImageSets/val.txt"
+    if content is None:
+        path.unlink()
+    else:
+        path.write_text(content)
+    with pytest.raises(VodFormatError, match=re.escape(problem)):
+        VodDataset(tree, lidar=False, split="val")
+    with pytest.raises(ValueError, match="split must be None or one of"):
+        VodDataset(tree, split="dev")
 
 
-def test_missing_files_are_named(vod_copy):
+def test_stacked_radar_folder(tree):
+    """radar_5frames is read from its own folder, with the radar calib of radar/ (it has none)."""
+    assert not (tree / "radar_5frames/training/calib").exists()
+    ds, single = VodDataset(tree, radar="radar_5frames", lidar=False), VodDataset(tree, lidar=False)
+    assert ds.frame_ids == single.frame_ids
+    for i in range(len(ds)):
+        fid = ds.frame_ids[i]
+        np.testing.assert_array_equal(ds[i].radar, vf.read_bin(tree / f"radar_5frames/training/velodyne/{fid}.bin", 7))
+        np.testing.assert_array_equal(ds[i].calib.T_camera_radar, single[i].calib.T_camera_radar)
+    # 00005 holds the scans of 00001..00005, newest first; 00009 starts a sequence: its own scan only
+    five = ds[5].radar
+    assert len(five) == sum(len(single[i].radar) for i in range(1, 6))
+    assert np.unique(five[:, 6]).tolist() == [-4.0, -3.0, -2.0, -1.0, 0.0] and np.all(np.diff(five[:, 6]) <= 0)
+    # the newest scan moved into its own frame: identity up to float64 rounding, then float32 (2 ulp at 100 m)
+    np.testing.assert_allclose(five[:len(single[5].radar)], single[5].radar, rtol=0, atol=2e-5)
+    np.testing.assert_allclose(ds[6].radar, single[6].radar, rtol=0, atol=2e-5)
+
+
+def test_clips_from_frame_gaps_and_pose_jumps_without_radsim_json(tree):
+    """Without radsim.json (real VoD) a clip ends where the frame number jumps or the camera
+    jumps by more than pose_jump (5 m; 10 Hz frames of a car move < 3 m)."""
+    (tree / "radsim.json").unlink()
+    ds = VodDataset(tree, lidar=False)
+    assert [c.indices for c in ds.sequences()] == [list(range(6)), list(range(6, 12))]  # 00005 -> 00009
+    assert [(f.sequence, f.index, f.timestamp) for f in (ds[0], ds[5], ds[6])] == [(0, 0, 0.0), (0, 5, 0.5),
+                                                                                   (1, 0, 0.0)]
+    for n in (3, 4, 5):  # move the camera of frames 00003-00005 100 m: a pose jump after 00002
+        path = tree / f"lidar/training/pose/{n:05d}.json"
+        p = vf.read_pose(path)
+        T = p.T_odom_camera.copy()
+        T[0, 3] += 100.0
+        vf.write_pose(path, type(p)(T, p.T_map_camera, p.T_utm_camera))
+    assert [c.indices for c in VodDataset(tree, lidar=False).sequences()] == [[0, 1, 2], [3, 4, 5], list(range(6, 12))]
+    one = VodDataset(tree, lidar=False, pose_jump=1e9)
+    assert [c.indices for c in one.sequences()] == [list(range(6)), list(range(6, 12))]
+
+
+def test_missing_files_are_named(tree):
     with pytest.raises(VodFormatError, match="velodyne: missing folder .pass lidar=False"):
-        VodDataset(vod_copy, lidar=True)
-    (vod_copy / "lidar/training/pose/01047.json").unlink()
-    with pytest.raises(VodFormatError, match=r"pose: missing files for 1 frames, e.g. 01047.json"):
-        VodDataset(vod_copy, lidar=False)
+        VodDataset(tree, lidar=True)  # written with lidar=False
+    (tree / "lidar/training/pose/00010.json").unlink()
+    with pytest.raises(VodFormatError, match=r"pose: missing files for 1 frames, e.g. 00010.json"):
+        VodDataset(tree, lidar=False)
+    (tree / "radar/training/calib/00003.txt").unlink()
+    with pytest.raises(VodFormatError, match=r"radar/training/calib: missing files for 1 frames, e.g. 00003.txt"):
+        VodDataset(tree, lidar=False)
     with pytest.raises(VodFormatError, match="no NNNNN.bin radar files"):
-        VodDataset(vod_copy / "lidar", lidar=False)
+        VodDataset(tree / "lidar", lidar=False)
     with pytest.raises(ValueError, match="radar must be 'radar' or 'radar_<N>frames'"):
-        VodDataset(vod_copy, radar="radar_five")
+        VodDataset(tree, radar="radar_five")
     with pytest.raises(VodFormatError, match="radar_8frames"):  # a well-formed name whose folder is absent
-        VodDataset(vod_copy, radar="radar_8frames", lidar=False)
+        VodDataset(tree, radar="radar_8frames", lidar=False)
 
 
-def test_malformed_file_surfaces_with_its_name(vod_copy):
-    path = vod_copy / "radar/training/velodyne/01201.bin"
+def test_malformed_file_surfaces_with_its_name(tree):
+    path = tree / "radar/training/velodyne/00014.bin"
     path.write_bytes(path.read_bytes()[:-3])
-    ds = VodDataset(vod_copy, lidar=False)
+    (tree / "lidar/training/pose/00002.json").write_text("{")
+    ds = VodDataset(tree, lidar=False)
     ds[0]
-    with pytest.raises(VodFormatError, match=r"01201.bin: truncated or wrong width"):
+    with pytest.raises(VodFormatError, match=r"00014.bin: truncated or wrong width"):
+        ds[11]
+    with pytest.raises(VodFormatError, match=r"00002.json: expected 3 non-empty JSON lines"):
         ds[2]
 
 
@@ -192,22 +270,46 @@ def test_truth_errors(tmp_path):
     assert zipfile.is_zipfile(tmp_path / "len.npz")
 
 
-def test_truth_attached_and_meta_sequences(vod_copy):
-    """A tree with radsim.json and ground_truth/: clips and timestamps come from the JSON."""
-    t = make_truth(np.random.default_rng(3), n=322)
-    save_truth(vod_copy / "ground_truth/00549.npz", t)
-    meta = {"sequences": [{"sequence": 7, "first_frame": 549, "last_frame": 549, "timestamps": [0.5]},
-                          {"sequence": 8, "first_frame": 1047, "last_frame": 1201,
-                           "timestamps": [0.1 * j for j in range(1201 - 1047 + 1)]}]}
-    (vod_copy / "radsim.json").write_text(json.dumps(meta))
-    ds = VodDataset(vod_copy, lidar=False)
-    assert [(c.sequence, c.indices) for c in ds.sequences()] == [(7, [0]), (8, [1, 2])]
-    f0, f2 = ds[0], ds[2]
-    assert (f0.sequence, f0.index, f0.timestamp) == (7, 0, 0.5)
-    assert (f2.sequence, f2.index) == (8, 1) and f2.timestamp == pytest.approx(0.1 * (1201 - 1047))
+def test_truth_attached_and_meta_sequences(tree):
+    """A tree with radsim.json and ground_truth/: clips, sequence numbers and timestamps come from
+    the JSON, each frame's truth from its own sidecar."""
+    meta = json.loads((tree / "radsim.json").read_text())
+    ds = VodDataset(tree, lidar=False)
+    assert [(c.sequence, c.indices) for c in ds.sequences()] == [(0, list(range(6))), (1, list(range(6, 12)))]
+    meta["sequences"][1]["sequence"] = 8
+    meta["sequences"][1]["timestamps"] = [0.5 + 0.1 * j for j in range(6)]
+    (tree / "radsim.json").write_text(json.dumps(meta))
+    t = make_truth(np.random.default_rng(3), n=len(ds[0].radar))
+    save_truth(tree / "ground_truth/00000.npz", t)
+    (tree / "ground_truth/00001.npz").unlink()
+    ds = VodDataset(tree, lidar=False)
+    assert [(c.sequence, c.indices) for c in ds.sequences()] == [(0, list(range(6))), (8, list(range(6, 12)))]
+    f0, f7 = ds[0], ds[7]
+    assert (f0.sequence, f0.index, f0.timestamp) == (0, 0, 0.0)
+    assert (f7.sequence, f7.index) == (8, 1) and f7.timestamp == pytest.approx(0.6)
     assert_truth_equal(t, f0.truth)
-    assert ds[1].truth is None
+    assert ds[1].truth is None and ds[2].truth is not None
+
+
+def _drop_sequence_1(meta):
     meta["sequences"].pop()
-    (vod_copy / "radsim.json").write_text(json.dumps(meta))
-    with pytest.raises(VodFormatError, match="radsim.json: frame 01047 lies in no sequence"):
-        VodDataset(vod_copy, lidar=False)[0]
+
+
+@pytest.mark.parametrize("change, problem", [
+    ("{", "radsim.json: not JSON"),
+    ("[]", "radsim.json: expected an object with a 'sequences' list"),
+    (lambda m: m["sequences"][0].pop("timestamps"), "needs sequence, first_frame, last_frame, timestamps"),
+    (lambda m: m["sequences"][0]["timestamps"].pop(), "sequence 0: 5 timestamps for frames 0..5"),
+    (lambda m: m["sequences"][1]["radar_timestamps"].pop(), "sequence 1: 5 radar_timestamps for 6 frames"),
+    (_drop_sequence_1, "radsim.json: frame 00009 lies in no sequence"),
+])
+def test_radsim_json_errors_name_the_problem(tree, change, problem):
+    path = tree / "radsim.json"
+    if isinstance(change, str):
+        path.write_text(change)
+    else:
+        meta = json.loads(path.read_text())
+        change(meta)
+        path.write_text(json.dumps(meta))
+    with pytest.raises(VodFormatError, match=re.escape(problem)):
+        VodDataset(tree, lidar=False)[0]
