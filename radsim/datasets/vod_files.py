@@ -1,6 +1,6 @@
 """Readers and writers of the single files of the View-of-Delft (VoD) layout, each validating its input.
 
-Formats (see ``docs/datasets.md`` and ``../shared/reference/vod-format.md``):
+Formats (also in ``docs/datasets.md``, section File formats, with what rewrites byte for byte):
 
 - ``velodyne/NNNNN.bin``: little-endian float32, row-major, radar N x 7
   ``[x, y, z, RCS, v_r, v_r_compensated, time]``, lidar N x 4 ``[x, y, z, reflectance]``.
