@@ -3,11 +3,15 @@
 Convention: ``T_a_b`` is a 4x4 float64 matrix that maps points from frame ``b`` into frame ``a``
 (the VoD devkit's ``t_target_source``). Every function is vectorised over leading axes, so a
 stack of poses ``(..., 4, 4)`` works wherever one pose does.
+
+Twists (SE(3) exponential coordinates) follow ``scipy.spatial.transform.RigidTransform``:
+``xi = [rotvec, rho]`` (rad, m), ``T = se3_exp(xi)``, ``xi = se3_log(T)``; a constant body twist
+applied for ``f`` times as long is ``scale_motion(T, f) = se3_exp(f * se3_log(T))``.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import RigidTransform, Rotation
 
 
 def make_T(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
@@ -37,6 +41,16 @@ def apply_T(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     if T.ndim == 2:
         return points @ T[:3, :3].T + T[:3, 3]
     return np.einsum("...ij,...j->...i", T[..., :3, :3], points) + T[..., :3, 3]
+
+
+def apply_per_point(xyz: np.ndarray, transforms: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """``transforms[which[p]] @ xyz[p]`` for every point ``p``; ``which = -1`` leaves the point as it is."""
+    out = np.array(xyz, dtype=np.float64, copy=True)
+    sel = which >= 0
+    if sel.any() and len(transforms):
+        T = transforms[which[sel]]
+        out[sel] = np.einsum("nij,nj->ni", T[:, :3, :3], out[sel]) + T[:, :3, 3]
+    return out
 
 
 def rotate(T: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -104,6 +118,49 @@ def skew(w: np.ndarray) -> np.ndarray:
     W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
     W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
     return W
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """``(..., 4, 4)`` rigid motions of twists ``xi = [rotvec, rho]`` ``(..., 6)`` (closed form).
+
+    Equal to ``RigidTransform.from_exp_coords(xi).as_matrix()`` to rounding, without its per-call
+    overhead (em-dicp evaluates a dozen exponentials per solver iteration). Below ``|rotvec|^2 =
+    1e-12`` the coefficients are Taylor series (error O(theta^4)).
+    """
+    xi = np.asarray(xi, dtype=np.float64)
+    w, rho = xi[..., :3], xi[..., 3:]
+    th2 = (w[..., None, :] @ w[..., :, None])[..., 0, 0]  # matmul: the same rounding for one twist or a stack
+    K = skew(w)
+    K2 = K @ K
+    small = th2 < 1e-12
+    th2s = np.where(small, 1.0, th2)
+    th = np.sqrt(th2s)
+    sin, cos = np.sin(th), np.cos(th)
+    a = np.where(small, 1.0 - th2 / 6.0, sin / th)[..., None, None]
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - cos) / th2s)[..., None, None]
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - sin) / (th2s * th))[..., None, None]
+    eye = np.eye(3)
+    return make_T(eye + a * K + b * K2, ((eye + b * K + c * K2) @ rho[..., None])[..., 0])
+
+
+def se3_log(T: np.ndarray) -> np.ndarray:
+    """``(..., 6)`` twists ``[rotvec, rho]`` of rigid motions ``(..., 4, 4)`` (inverse of :func:`se3_exp`)."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.ndim == 3 and len(T) == 0:
+        return np.zeros((0, 6))
+    return RigidTransform.from_matrix(T).as_exp_coords()
+
+
+def scale_motion(T: np.ndarray, factor: float) -> np.ndarray:
+    """``exp(factor * log(T))`` of rigid motions ``(..., 4, 4)``: the same constant twist for ``factor`` times as long.
+
+    Motion measured between two delivery ticks becomes the motion between two radar captures
+    with ``factor = capture interval / tick interval``.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    if T.ndim == 3 and len(T) == 0:
+        return T.copy()
+    return RigidTransform.from_exp_coords(se3_log(T) * factor).as_matrix()
 
 
 def point_velocity(v_origin: np.ndarray, omega: np.ndarray, origin: np.ndarray, points: np.ndarray) -> np.ndarray:

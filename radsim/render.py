@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .boxes import box_corners_xy
+
 #: default drawn area in the frame's metres: (x_min, x_max, y_min, y_max); VoD's radar sees ~50 m ahead
 DEFAULT_EXTENT = (-10.0, 54.0, -32.0, 32.0)
 #: default image size (height, width) in pixels
@@ -104,20 +106,6 @@ class _Canvas:
         cross = edge[:, 0] * rel[..., 1] - edge[:, 1] * rel[..., 0]
         inside = np.all(cross >= 0, axis=-1) | np.all(cross <= 0, axis=-1)
         self.img[rr[inside], cc[inside]] = np.asarray(color, np.uint8)
-
-
-def box_corners_xy(center_xy, length, width, yaw) -> np.ndarray:
-    """``(K, 4, 2)`` BEV corners of boxes (front-left, rear-left, rear-right, front-right)."""
-    c = np.asarray(center_xy, dtype=np.float64).reshape(-1, 2)
-    half_l = np.asarray(length, dtype=np.float64).reshape(-1) / 2
-    half_w = np.asarray(width, dtype=np.float64).reshape(-1) / 2
-    yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
-    local = np.stack([np.stack([half_l, half_w], -1), np.stack([-half_l, half_w], -1),
-                      np.stack([-half_l, -half_w], -1), np.stack([half_l, -half_w], -1)], axis=1)
-    cos, sin = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    x = cos * local[..., 0] - sin * local[..., 1]
-    y = sin * local[..., 0] + cos * local[..., 1]
-    return np.stack([x, y], axis=-1) + c[:, None, :]
 
 
 def _as_boxes(boxes, classes):

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..boxes import box_corners
 from ..config import Config, finite, require
 from ..frame import Labels, ObjectStates
 from ..geometry import apply_T, inv_T
@@ -47,15 +48,6 @@ class LabelConfig(Config):
         for name in ("center_sigma_m", "size_sigma_fraction"):
             v = getattr(self, name)
             require(finite(v) and v >= 0, name, f"must be >= 0, got {v!r}")
-
-
-def box_corners(size: np.ndarray) -> np.ndarray:
-    """(K, 8, 3) corners of boxes in their object frame (origin at the bottom centre)."""
-    l, w, h = (size[:, i, None] for i in range(3))
-    sx = np.array([1, 1, -1, -1, 1, 1, -1, -1]) * 0.5
-    sy = np.array([1, -1, -1, 1, 1, -1, -1, 1]) * 0.5
-    sz = np.array([0, 0, 0, 0, 1, 1, 1, 1], dtype=np.float64)
-    return np.stack([l * sx, w * sy, h * sz], axis=-1)
 
 
 def make_labels(objects: ObjectStates, T_world_lidar: np.ndarray, T_lidar_radar: np.ndarray,
