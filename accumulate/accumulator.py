@@ -2,7 +2,7 @@
 
 ::
 
-    acc = Accumulator(scans=5, dyn="dyn-gt")                      # or dyn=a Corrector
+    acc = Accumulator(scans=5, dyn="dyn-gt")          # or "dyn-gt?margin=0.3", "pkg.mod:Class", a Corrector
     for frame, est in zip(frames, make_estimator("em-p").estimate_sequence(observations)):
         out = acc.push(frame, est.T_cur_prev)                     # -> Accumulated
     out.points      # (M, 7) float32 VoD columns, newest scan's radar frame, time = 0, -1, ...
@@ -34,12 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dynamic import Corrector, make_corrector
-
-
-def scan_time(obs) -> float:
-    """The scan's capture time: the radar's own stamp when exposed, else the delivery time (s)."""
-    return float(obs.radar_timestamp) if obs.radar_timestamp is not None else float(obs.timestamp)
+from .dynamic import Corrector
+from .registry import make_corrector, make_estimator
+from .timing import scan_time
 
 
 @dataclass
@@ -47,7 +44,7 @@ class Scan:
     """One scan of the stack. ``T_ref``: this scan's radar frame -> the newest scan's (composed ego)."""
 
     obs: object  # radsim.frame.Observation
-    truth: object | None  # radsim.frame.Truth, kept only for correctors that read it (the oracle)
+    truth: object | None  # radsim.frame.Truth, kept only for correctors that read it (reads_truth)
     state: object  # the corrector's per-scan state
     time: float  # scan_time(obs)
     xyz: np.ndarray  # (n, 3) float64 radar-frame points of this scan
@@ -81,9 +78,11 @@ class Accumulator:
 
     Args:
         scans: horizon N >= 1 (1 = the newest scan alone).
-        dyn: corrector name (:data:`accumulate.dynamic.CORRECTORS`) or a :class:`Corrector`.
-        ego: optional estimator (name or :class:`accumulate.ego.EgoEstimator`): when given,
-            :meth:`push` without ``T_cur_prev`` runs it on the frame (streaming use).
+        dyn: the corrector: a registered name (:data:`accumulate.CORRECTORS`), ``"package.module:Class"``
+            (either with ``?key=value`` options) or a :class:`~accumulate.dynamic.Corrector` instance.
+        ego: optional estimator in the same forms (:data:`accumulate.ESTIMATORS`,
+            :class:`~accumulate.ego.base.EgoEstimator`): when given, :meth:`push` without
+            ``T_cur_prev`` runs it on the frame (streaming use; causal estimators only).
         **dyn_options: keyword options of the named corrector (e.g. ``margin=0.3``).
     """
 
@@ -91,12 +90,14 @@ class Accumulator:
         if int(scans) != scans or scans < 1:
             raise ValueError(f"scans must be an integer >= 1, got {scans!r}")
         self.scans = int(scans)
-        self.corrector = make_corrector(dyn, **dyn_options) if isinstance(dyn, str) else dyn
-        if isinstance(ego, str):
-            from .ego import make_estimator
-
-            ego = make_estimator(ego)
-        self.ego = ego
+        self.corrector = make_corrector(dyn, **dyn_options)
+        if not getattr(self.corrector, "causal", True):
+            raise ValueError(f"corrector {self.corrector.name} is not causal: the accumulator streams scans in "
+                             "order and cannot give it later ones")
+        self.ego = None if ego is None else make_estimator(ego)
+        if self.ego is not None and not getattr(self.ego, "causal", True):
+            raise ValueError(f"{self.ego.name} is not causal (it needs future frames): compute its motions with "
+                             "estimate_sequence() and pass them to push(), or use accumulate_sequence()")
         self.reset()
 
     def reset(self) -> None:
@@ -120,7 +121,7 @@ class Accumulator:
         if T_cur_prev is Accumulator._AUTO:
             if self.ego is None:
                 raise TypeError("push() needs T_cur_prev unless the Accumulator was built with ego=")
-            est = self.ego.update(item if getattr(self.ego, "name", "") == "em-oracle" else obs)
+            est = self.ego.update(item if getattr(self.ego, "reads_truth", False) else obs)
             T_cur_prev = est.T_cur_prev
         new_sequence = self._sequence is None or obs.sequence != self._sequence
         if new_sequence:
@@ -137,11 +138,9 @@ class Accumulator:
                 s.T_ref = T_cur_prev @ s.T_ref
         t = scan_time(obs)
         dt = t - self._stack[-1].time if self._stack else None
-        if self.corrector.reads_truth:
-            state = self.corrector.prepare(item, T_cur_prev, dt)
-        else:
-            state = self.corrector.prepare(obs, T_cur_prev, dt)
-        self._stack.append(Scan(obs, truth if self.corrector.reads_truth else None, state, t,
+        reads_truth = getattr(self.corrector, "reads_truth", False)
+        state = self.corrector.prepare(item if reads_truth else obs, T_cur_prev, dt)
+        self._stack.append(Scan(obs, truth if reads_truth else None, state, t,
                                 np.asarray(obs.radar[:, :3], np.float64)))
         while len(self._stack) > self.scans:
             self._stack.popleft()
@@ -177,11 +176,12 @@ class Accumulator:
 
 
 def ego_motions(frames, ego) -> list[np.ndarray | None]:
-    """``T_cur_prev`` per frame from an estimator (name or object); em-oracle gets the Frames."""
-    from .ego import make_estimator
+    """``T_cur_prev`` per frame from an estimator (any form :func:`accumulate.make_estimator` takes).
 
-    est = make_estimator(ego) if isinstance(ego, str) else ego
-    inputs = frames if getattr(est, "name", "") == "em-oracle" else [getattr(f, "observation", f) for f in frames]
+    Estimators that read the truth get the Frames, every other one their observations.
+    """
+    est = make_estimator(ego)
+    inputs = frames if getattr(est, "reads_truth", False) else [getattr(f, "observation", f) for f in frames]
     return [e.T_cur_prev for e in est.estimate_sequence(inputs)]
 
 
@@ -189,8 +189,10 @@ def accumulate_sequence(frames, ego="em-p", dyn="none", scans: int = 5, motions=
                         **dyn_options) -> list[Accumulated]:
     """Accumulate every frame of one or more sequences (in order).
 
-    ``ego``: estimator name or object, or ``motions``: precomputed ``T_cur_prev`` per frame (then
-    ``ego`` is ignored). Returns one :class:`Accumulated` per frame.
+    ``ego``: the estimator (a name, ``module:Class[?options]`` or an instance; non-causal ones
+    too, they see the whole sequence), or ``motions``: precomputed ``T_cur_prev`` per frame (then
+    ``ego`` is ignored). ``dyn``: the corrector in the same forms. Returns one
+    :class:`Accumulated` per frame.
     """
     frames = list(frames)
     if motions is None:
@@ -201,4 +203,4 @@ def accumulate_sequence(frames, ego="em-p", dyn="none", scans: int = 5, motions=
     return [acc.push(f, T) for f, T in zip(frames, motions)]
 
 
-__all__ = ["Accumulator", "Accumulated", "Scan", "accumulate_sequence", "ego_motions", "scan_time"]
+__all__ = ["Accumulator", "Accumulated", "Scan", "accumulate_sequence", "ego_motions"]

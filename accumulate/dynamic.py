@@ -2,18 +2,8 @@
 
 The accumulator (:mod:`accumulate.accumulator`) first moves every point of a past scan ``i`` into the
 newest (reference) scan's radar frame with the composed ego-motion ``T_ref_i``; a corrector then
-moves the points of moving objects by the object's own motion between the two scans. Every
-corrector has two calls:
-
-- ``prepare(item, T_cur_prev, dt) -> state``: once per new scan, in order (streaming and causal).
-  ``item`` is the :class:`~radsim.frame.Observation` (the :class:`~radsim.frame.Frame` for the
-  oracle, the only corrector with ``reads_truth = True``), ``T_cur_prev`` the ego-motion from the
-  previous scan (None at a sequence start or where the estimator gave none), ``dt`` the interval
-  (s). The accumulator keeps the returned state with the scan.
-- ``correct(xyz, scan, ref) -> xyz``: ``xyz`` (n, 3) float64 are scan ``scan``'s points already
-  ego-compensated into ``ref``'s radar frame; returns them corrected (same frame). ``scan`` and
-  ``ref`` are :class:`accumulate.accumulator.Scan` entries (``.obs``, ``.truth``, ``.state``,
-  ``.time``, ``.T_ref`` = ego-motion scan -> ref).
+moves the points of moving objects by the object's own motion between the two scans. The contract
+is :class:`Corrector` (write a plug-in against it, ``docs/plugins.md``).
 
 =============  ===============================================================================
 name           correction
@@ -29,103 +19,24 @@ dyn-vkf        ours: each labelled object's full velocity from the ``v_r_compens
 dyn-oracle     exact object motion from the truth (the bound; reads Truth)
 =============  ===============================================================================
 
-Times: a scan's time is its radar capture stamp when the observation exposes it
-(``Observation.radar_timestamp``), else its delivery time; VoD exposes none, so there every
-interval is the delivery interval (0.1 s per frame) although the scans are 77 or 154 ms apart.
+Times: :func:`accumulate.timing.scan_time` (the radar capture stamp when the observation
+exposes it, else the delivery time; VoD exposes none, so there every interval is the delivery
+interval, 0.1 s per frame, although the scans are 77 or 154 ms apart).
 """
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 
-from radsim.frame import Labels
-from radsim.geometry import inv_T, skew
+from radsim.boxes import assign_to_boxes, box_poses
+from radsim.geometry import apply_per_point, inv_T, scale_motion
 
-from .ego.base import retime_factor
-from .registry import build
+from .registry import Capabilities
+from .timing import retime_factor
 
 
 DEFAULT_MARGIN = 0.2  #: m per side: the paper's box extension
-
-
-# --------------------------------------------------------------------------------------------
-# box helpers (radar frame; centre = geometric box centre, yaw about radar z)
-# --------------------------------------------------------------------------------------------
-def box_poses(labels: Labels) -> np.ndarray:
-    """(K, 4, 4) ``T_radar_box``: box frame at the geometric centre, x along the length, z = radar z."""
-    k = len(labels)
-    T = np.tile(np.eye(4), (k, 1, 1))
-    c, s = np.cos(labels.yaw), np.sin(labels.yaw)
-    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
-    T[:, :3, 3] = labels.center
-    return T
-
-
-def assign_to_boxes(xyz: np.ndarray, labels: Labels, margin: float = DEFAULT_MARGIN) -> np.ndarray:
-    """Row of the box (grown by ``margin`` per side) each point lies in, -1 for none.
-
-    Where enlarged boxes overlap, the point goes to the box whose centre is nearest (in the box's
-    own size-normalised coordinates, so a point deep inside a small box beats the edge of a big one).
-    Vectorised over (points x boxes).
-    """
-    n, k = len(xyz), len(labels)
-    if n == 0 or k == 0:
-        return np.full(n, -1, np.int64)
-    xyz = np.asarray(xyz, np.float64)
-    c, s = np.cos(labels.yaw), np.sin(labels.yaw)
-    half = labels.size / 2 + margin  # (k, 3)
-    dx = xyz[:, 0:1] - labels.center[:, 0]  # (n, k)
-    dy = xyz[:, 1:2] - labels.center[:, 1]
-    nz = np.abs(xyz[:, 2:3] - labels.center[:, 2]) / half[:, 2]
-    nx = np.abs(c * dx + s * dy) / half[:, 0]  # |local x| / half length: <= 1 inside
-    ny = np.abs(c * dy - s * dx) / half[:, 1]
-    score = nx * nx + ny * ny + nz * nz
-    score[(nx > 1.0) | (ny > 1.0) | (nz > 1.0)] = np.inf
-    best = np.argmin(score, axis=1)
-    return np.where(np.isfinite(score[np.arange(n), best]), best, -1)
-
-
-def apply_per_point(xyz: np.ndarray, transforms: np.ndarray, which: np.ndarray) -> np.ndarray:
-    """``transforms[which[p]] @ xyz[p]`` for every point; ``which = -1`` leaves the point as it is."""
-    out = np.array(xyz, dtype=np.float64, copy=True)
-    sel = which >= 0
-    if sel.any() and len(transforms):
-        T = transforms[which[sel]]
-        out[sel] = np.einsum("nij,nj->ni", T[:, :3, :3], out[sel]) + T[:, :3, 3]
-    return out
-
-
-def _V(w: np.ndarray) -> np.ndarray:
-    """SE(3) left Jacobian ``V(w) = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`` (series near 0)."""
-    t = np.linalg.norm(w, axis=-1)[..., None, None]
-    W = skew(w)
-    small = t < 1e-4
-    ts = np.where(small, 1.0, t)
-    a = np.where(small, 0.5 - t ** 2 / 24, (1 - np.cos(ts)) / ts ** 2)
-    b = np.where(small, 1 / 6 - t ** 2 / 120, (ts - np.sin(ts)) / ts ** 3)
-    return np.eye(3) + a * W + b * (W @ W)
-
-
-def scale_motions(T: np.ndarray, factor: float) -> np.ndarray:
-    """``exp(factor * log(T))`` for a stack (K, 4, 4) of rigid motions with rotations below pi:
-    the same constant twist applied for ``factor`` times as long (vectorised Rodrigues)."""
-    R, t = T[:, :3, :3], T[:, :3, 3]
-    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    ang = np.arccos(cos)
-    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    sin = np.sin(ang)
-    scale = np.where(ang < 1e-6, 0.5 + ang ** 2 / 12, ang / (2 * np.where(ang < 1e-6, 1.0, sin)))
-    w = vee * scale[:, None]  # rotation vectors
-    rho = np.linalg.solve(_V(w), t[..., None])[..., 0]
-    w2, rho2 = w * factor, rho * factor
-    a2 = np.linalg.norm(w2, axis=1)[:, None, None]
-    W2 = skew(w2)
-    small = a2 < 1e-8
-    a2s = np.where(small, 1.0, a2)
-    out = np.tile(np.eye(4), (len(T), 1, 1))
-    out[:, :3, :3] = (np.eye(3) + np.where(small, 1.0, np.sin(a2s) / a2s) * W2
-                      + np.where(small, 0.5, (1 - np.cos(a2s)) / a2s ** 2) * (W2 @ W2))
-    out[:, :3, 3] = (_V(w2) @ rho2[..., None])[..., 0]
-    return out
 
 
 def camera_pose_in_radar(obs) -> np.ndarray | None:
@@ -139,19 +50,50 @@ def camera_pose_in_radar(obs) -> np.ndarray | None:
 # --------------------------------------------------------------------------------------------
 # correctors
 # --------------------------------------------------------------------------------------------
-class Corrector:
-    """Base class: ``none`` (ego-motion only). See the module docstring for the contract."""
+class Corrector(Capabilities, abc.ABC):
+    """A dynamic-object corrector: the accumulator's second step, after the ego-motion.
 
-    name = "none"
-    reads_truth = False
+    Two calls, both in radar frames, metres and seconds:
+
+    - ``prepare(item, T_cur_prev, dt) -> state``: once per new scan, in order (streaming and
+      causal). ``item`` is the scan's :class:`radsim.frame.Observation` (a whole
+      :class:`radsim.frame.Frame` with ``.truth`` for ``reads_truth = True`` correctors), with the
+      radar scan (``radar``: (N, 7) float32 VoD columns x, y, z, RCS, ``v_r``,
+      ``v_r_compensated``, time) and the ``labels`` (boxes in the radar frame); ``T_cur_prev``
+      the estimated ego-motion (4, 4) from the previous scan's radar frame into this one's (None
+      at a sequence start or where the estimator gave none); ``dt`` the time since the previous
+      scan (:func:`accumulate.timing.scan_time`; None at a start). The accumulator keeps the
+      returned state with the scan.
+    - ``correct(xyz, scan, ref) -> xyz``: ``xyz`` (n, 3) float64 are the points of the past scan
+      ``scan`` already moved into the newest scan ``ref``'s radar frame by the ego-motion; return
+      them corrected, same shape and frame. ``scan`` and ``ref`` are
+      :class:`accumulate.accumulator.Scan` entries: ``.obs``, ``.truth`` (truth readers only),
+      ``.state`` (what ``prepare`` returned), ``.time`` (s), ``.T_ref`` (scan -> ref ego-motion).
+
+    :meth:`reset` forgets the past (a new sequence, or a break in the ego-motion).
+    Capabilities (:class:`accumulate.registry.Capabilities`): ``name``, ``needs_lidar``,
+    ``reads_truth`` (then it gets Frames; refused on real data) and ``causal`` (the accumulator
+    streams, so it accepts causal correctors only).
+    """
 
     def reset(self) -> None:
         """Forget the past (a new sequence, or a break in the ego-motion)."""
 
     def prepare(self, item, T_cur_prev: np.ndarray | None, dt: float | None):
+        """Per-scan work, kept with the scan as ``scan.state`` (default None)."""
         return None
 
+    @abc.abstractmethod
     def correct(self, xyz: np.ndarray, scan, ref) -> np.ndarray:
+        """The points of ``scan`` (already ego-compensated into ``ref``'s radar frame), corrected."""
+
+
+class NoCorrection(Corrector):
+    """``none``: ego-motion only."""
+
+    name = "none"
+
+    def correct(self, xyz, scan, ref):
         return xyz
 
 
@@ -206,7 +148,7 @@ class BoxCorrector(Corrector):
         D[match] = r["B"][order[pos[match]]] @ s["B_inv"][match] @ T_i_ref_tick
         factor = retime_factor(scan.obs, ref.obs) if self.retime else None
         if factor is not None:  # the same constant twist for the capture interval, all boxes at once
-            D[match] = scale_motions(D[match], factor)
+            D[match] = scale_motion(D[match], factor)
         return D
 
     def correct(self, xyz, scan, ref):
@@ -265,7 +207,7 @@ class OracleCorrector(Corrector):
     def prepare(self, frame, T_cur_prev, dt):
         truth = getattr(frame, "truth", None)
         if truth is None:
-            raise TypeError("dyn-oracle reads the truth: give the accumulator Frames with .truth (simulated data)")
+            raise ValueError("dyn-oracle reads the truth: give the accumulator Frames with .truth (simulated data)")
         return None
 
     def correct(self, xyz, scan, ref):
@@ -402,19 +344,5 @@ def _inv2(A: np.ndarray) -> np.ndarray:
     return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
 
 
-CORRECTORS = {
-    "none": Corrector,
-    "dyn-gt": BoxCorrector,
-    "dyn-vrr": RadialVelocityCorrector,
-    "dyn-vkf": DopplerTrackCorrector,
-    "dyn-oracle": OracleCorrector,
-}
-
-
-def make_corrector(name: str, **options) -> Corrector:
-    """The corrector registered as ``name`` with keyword ``options`` (e.g. ``margin=0.3``)."""
-    return build(CORRECTORS, name, "dynamic corrector", **options)
-
-
-__all__ = ["CORRECTORS", "Corrector", "BoxCorrector", "RadialVelocityCorrector", "OracleCorrector",
-           "DopplerTrackCorrector", "make_corrector", "assign_to_boxes", "box_poses", "apply_per_point"]
+__all__ = ["BoxCorrector", "Corrector", "DopplerTrackCorrector", "NoCorrection", "OracleCorrector",
+           "RadialVelocityCorrector"]

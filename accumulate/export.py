@@ -1,8 +1,8 @@
-"""``radsim accumulate``: write an accumulated ``radar_Nframes`` copy of a VoD-layout tree.
+"""Write an accumulated ``radar_Nframes`` copy of a VoD-layout tree (``radsim accumulate``).
 
 ::
 
-    radsim accumulate --data VOD_ROOT --ego em-p --dyn dyn-gt --scans 5 --out OUT
+    accumulate_tree(VOD_ROOT, OUT, ego="em-p", dyn="dyn-gt", scans=5)
 
 reads the single scans of ``VOD_ROOT`` (real VoD, or a ``radsim generate`` tree), accumulates each
 frame's last N scans of its clip (:class:`accumulate.accumulator.Accumulator`; fewer at a clip
@@ -33,31 +33,40 @@ import numpy as np
 from radsim.datasets import vod_files as vf
 
 from .accumulator import Accumulator, ego_motions
-from .dynamic import CORRECTORS
+from .registry import make_corrector, make_estimator
 
 LINKED = ("lidar", "radar", "radar_3frames", "radar_5frames", "ground_truth", "radsim.json")
 
 
-def accumulate_tree(root, out, ego: str = "em-p", dyn: str = "none", scans: int = 5, copy: bool = False,
+def accumulate_tree(root, out, ego="em-p", dyn="none", scans: int = 5, copy: bool = False,
                     lidar: bool | None = None, progress: bool = False, **dyn_options) -> dict:
-    """Write ``out/radar_{scans}frames`` from ``root``'s single scans; returns the manifest (a dict)."""
-    from radsim.datasets.vod import VodDataset
+    """Write ``out/radar_{scans}frames`` from ``root``'s single scans; returns the manifest (a dict).
 
-    from .ego import NEEDS_LIDAR
+    ``ego``, ``dyn``: the estimator and the corrector, each a registered name,
+    ``package.module:Class[?key=value]`` or an instance. ``lidar``: read the lidar (default:
+    when either method needs it).
+    """
+    from radsim.datasets.vod import VodDataset
 
     root, out = Path(root).resolve(), Path(out).resolve()
     if root == out:
         raise ValueError("--out must differ from --data (the source tree is never modified)")
-    need_lidar = ego in NEEDS_LIDAR if lidar is None else lidar
-    ds = VodDataset(root, lidar=need_lidar)
+    ego, corrector = make_estimator(ego), make_corrector(dyn, **dyn_options)
+    if lidar is None:
+        lidar = bool(getattr(ego, "needs_lidar", False) or getattr(corrector, "needs_lidar", False))
+    ds = VodDataset(root, lidar=lidar)
     folder = out / f"radar_{scans}frames" / "training"
-    manifest = {"source": str(root), "ego": ego, "dyn": dyn, "scans": int(scans), "dyn_options": dyn_options,
-                "frames": {}}
+    manifest = {"source": str(root), "ego": ego.name, "dyn": corrector.name, "scans": int(scans),
+                "dyn_options": dyn_options, "frames": {}}
     clips = ds.sequences()
     for c, clip in enumerate(clips):
         frames = [ds[i] for i in clip.indices]
+        for method in (ego, corrector):
+            if getattr(method, "reads_truth", False) and any(f.truth is None for f in frames):
+                raise ValueError(f"{method.name} reads the truth and {root} has none (real data): it runs on "
+                                 "radsim generate trees only")
         motions = ego_motions(frames, ego)
-        acc = Accumulator(scans, dyn, **dyn_options)
+        acc = Accumulator(scans, corrector)
         for f, T in zip(frames, motions):
             cloud = acc.push(f, T)
             fid = f.observation.frame_id
@@ -90,25 +99,4 @@ def _link_rest(root: Path, out: Path, written: str, copy: bool) -> None:
             dst.symlink_to(src, target_is_directory=src.is_dir())
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("--data", required=True, help="source VoD-layout root (real VoD or radsim generate)")
-    parser.add_argument("--ego", default="em-p", help="ego-motion estimator (em-oracle needs a tree with truth)")
-    parser.add_argument("--dyn", default="none", help=f"dynamic corrector: {', '.join(CORRECTORS)}")
-    parser.add_argument("--scans", type=int, default=5, help="horizon N (writes radar_{N}frames)")
-    parser.add_argument("--margin", type=float, default=None, help="box margin (m) of dyn-gt / dyn-vkf (default 0.2)")
-    parser.add_argument("--copy", action="store_true", help="copy the rest of the tree instead of linking it")
-    parser.add_argument("--out", required=True, help="output root")
-
-
-def run(args) -> int:
-    options = {} if args.margin is None else {"margin": args.margin}
-    try:
-        man = accumulate_tree(args.data, args.out, args.ego, args.dyn, args.scans, copy=args.copy, progress=True,
-                              **options)
-    except (ValueError, TypeError, OSError) as e:
-        print(f"radsim accumulate: {e}", file=sys.stderr)
-        return 2
-    full = sum(len(v["scans"]) == args.scans for v in man["frames"].values())
-    print(f"wrote {len(man['frames'])} frames ({full} with all {args.scans} scans) to "
-          f"{Path(args.out) / f'radar_{args.scans}frames'}")
-    return 0
+__all__ = ["LINKED", "accumulate_tree"]

@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 from accumulate.accumulator import Accumulator, ego_motions  # noqa: E402
-from accumulate.dynamic import CORRECTORS  # noqa: E402
+from accumulate.registry import CORRECTORS  # noqa: E402
 from radsim.simulator import Simulator  # noqa: E402
 from machine import cpu_model, load_average  # noqa: E402  (benchmarks/machine.py)
 

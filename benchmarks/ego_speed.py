@@ -42,7 +42,7 @@ def main() -> int:
     sim = Simulator("urban", seed=0, frames=args.frames)
     frames = [sim.frame(i) for i in range(len(sim))]
     obs = [f.observation for f in frames]
-    rows = [(n, per_frame_ms(n, frames if n == "em-oracle" else obs, args.runs)) for n in ESTIMATORS]
+    rows = [(n, per_frame_ms(n, frames if make_estimator(n).reads_truth else obs, args.runs)) for n in ESTIMATORS]
 
     # em-g-lidar vs bare small_gicp.align on the same clouds and settings (both preprocess per call
     # in the bare case; the estimator preprocesses each sweep once and reuses it for the next pair).

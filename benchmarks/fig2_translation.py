@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
-from accumulate.ego.score import score_methods
+from accumulate import make_estimator
+from accumulate.evaluation.ego import score_methods
 from radsim.simulator import Simulator
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -56,7 +57,8 @@ def plot(model, per_frame, path):
     fig, ax = plt.subplots(figsize=(9, 4))
     for m in METHODS:
         frames = [r["frame"] for r in per_frame if r["method"] == m and r["tx_m"] != ""]
-        style = dict(color="k", lw=2.5, label="exact (radar captures)") if m == "em-oracle" else dict(lw=1.2, label=m)
+        exact = make_estimator(m).reads_truth  # the oracle's line is the exact motion
+        style = dict(color="k", lw=2.5, label="exact (radar captures)") if exact else dict(lw=1.2, label=m)
         ax.plot(frames, series(per_frame, m), marker=".", **style)
     ax.set_xlabel("frame")
     ax.set_ylabel("longitudinal translation per frame (m)")
@@ -75,7 +77,8 @@ def rank_correlation(scenarios=("straight", "urban"), seeds=(0, 1), frames=10):
         for seed in seeds:
             sim = Simulator(sc, seed=seed, frames=frames)
             fr = [sim.frame(i) for i in range(len(sim))]
-            summary, _, _ = score_methods(fr, [m for m in METHODS if m != "em-oracle"] + ["em-so", "em-vrr-angle"])
+            estimators = [m for m in METHODS if not make_estimator(m).reads_truth] + ["em-so", "em-vrr-angle"]
+            summary, _, _ = score_methods(fr, estimators)
             ok = [s for s in summary if np.isfinite(s["scd_mean_m"]) and np.isfinite(s["rpe_trans_mean_m"])]
             rho, _ = spearmanr([s["scd_mean_m"] for s in ok], [s["rpe_trans_mean_m"] for s in ok])
             best_scd = min(ok, key=lambda s: s["scd_mean_m"])["method"]

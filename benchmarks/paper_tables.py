@@ -32,11 +32,12 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
-from accumulate.accumulation_metrics import point_errors
+from accumulate import make_estimator
 from accumulate.accumulator import accumulate_sequence, ego_motions
-from accumulate.ego import NEEDS_LIDAR
-from accumulate.ego.score import BASELINE, markdown_table, score_methods, write_csv
-from accumulate.scoring import score_accumulation
+from accumulate.evaluation.accumulation import score_accumulation
+from accumulate.evaluation.ego import BASELINE, score_methods
+from accumulate.evaluation.point_errors import point_errors
+from accumulate.reporting import markdown_table, write_csv
 from radsim.frame import Frame
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # sibling helpers also when loaded by path
@@ -197,7 +198,7 @@ def pick(rows, ego, dyn, scans) -> dict:
 # --------------------------------------------------------------------------------------------
 def table1(seqs, config) -> list[dict]:
     has_lidar = all(f.observation.lidar is not None for s in seqs for f in s)
-    methods = [m for m in config["ego_methods"] if has_lidar or m not in NEEDS_LIDAR]
+    methods = [m for m in config["ego_methods"] if has_lidar or not make_estimator(m).needs_lidar]
     ego, estimates = ego_scores(seqs, methods, chamfer=has_lidar)
     acc = accumulation(seqs, [BASELINE] + methods, ["none"], config["scans"], estimates=estimates)
     order = [BASELINE] + methods
@@ -254,7 +255,7 @@ def findings(t1, t2, t3, config) -> list[str]:
 
 def _scd_finding(t1, t2, t3, config):
     by = {r["method"]: r for r in t1}
-    real = [r for r in t1 if r["method"] not in (BASELINE, EXPOSED, "em-oracle")
+    real = [r for r in t1 if r["method"] not in (BASELINE, EXPOSED) and not make_estimator(r["method"]).reads_truth
             and isinstance(r["estimated"], int) and np.isfinite(r["scd_mean_m"])]
     if len(real) < 3:
         return None

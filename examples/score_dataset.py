@@ -11,7 +11,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from accumulate.scoring import score_accumulation, write_results
+from accumulate import score_accumulation
+from accumulate.reporting import write_accumulation_results
 from radsim.datasets.generate import generate
 from radsim.datasets.vod import VodDataset
 
@@ -34,7 +35,7 @@ def main(argv=None) -> int:
     sequences = [[ds[i] for i in clip.indices] for clip in ds.sequences()]
     # 3. every estimator x every corrector, scored against exact truth
     rows = score_accumulation(sequences, egos="all", dyns="all", scans=args.scans)
-    print(write_results(out / "scores", rows, f"{args.scenario}: {len(ds)} frames"))
+    print(write_accumulation_results(out / "scores", rows, f"{args.scenario}: {len(ds)} frames"))
     print(f"\nresults in {out / 'scores'}")
     return 0
 

@@ -12,11 +12,11 @@ import importlib
 import sys
 
 COMMANDS = {
-    "demo": ("accumulate.demo", "simulate a short drive, run and score every method, write a report"),
+    "demo": ("accumulate.commands.demo", "simulate a short drive, run and score every method, write a report"),
     "generate": ("radsim.datasets.generate", "write simulated sequences in the View-of-Delft layout"),
-    "score-ego": ("accumulate.ego.score", "score ego-motion estimators against exact truth"),
-    "score-accumulation": ("accumulate.scoring", "score N-scan accumulation (ego x dynamic correction)"),
-    "accumulate": ("accumulate.export", "write an accumulated radar_Nframes-style tree"),
+    "score-ego": ("accumulate.commands.score_ego", "score ego-motion estimators against exact truth"),
+    "score-accumulation": ("accumulate.commands.score_accumulation", "score N-scan accumulation (ego x dynamic correction)"),
+    "accumulate": ("accumulate.commands.accumulate", "write an accumulated radar_Nframes-style tree"),
     "train-detector": ("accumulate.detection.cli_train", "train PointPillars on radar point clouds"),
     "detect": ("accumulate.detection.cli_detect", "run a trained detector and write KITTI/VoD predictions"),
     "evaluate-detections": ("accumulate.detection.cli_evaluate", "VoD-protocol 3D/BEV AP of prediction files"),

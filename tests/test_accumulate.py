@@ -4,9 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from accumulate.accumulation_metrics import PointErrors, point_errors, summarize
+from accumulate import make_corrector
 from accumulate.accumulator import Accumulator, accumulate_sequence, ego_motions
-from accumulate.dynamic import RadialVelocityCorrector, assign_to_boxes, make_corrector
+from accumulate.dynamic import RadialVelocityCorrector
+from accumulate.evaluation.point_errors import PointErrors, point_errors, summarize
+from radsim.boxes import assign_to_boxes
 from radsim.frame import Labels
 from radsim.geometry import inv_T, make_T
 from radsim.sensors.rig import SensorRig
@@ -225,7 +227,7 @@ def test_dyn_vkf_recovers_full_velocity(urban):
 
 
 def test_oracle_corrector_needs_truth(urban):
-    with pytest.raises(TypeError, match="truth"):
+    with pytest.raises(ValueError, match="truth"):
         Accumulator(3, "dyn-oracle").push(urban[0].observation, None)
     with pytest.raises(ValueError, match="unknown dynamic corrector"):
         make_corrector("dyn-magic")
@@ -233,14 +235,24 @@ def test_oracle_corrector_needs_truth(urban):
         Accumulator(0)
 
 
-def test_scale_motions_matches_scipy():
+def test_se3_exp_log_scale_are_vectorised_and_consistent():
+    """radsim.geometry's twists: se3_exp agrees with scipy's exponential to rounding (1e-12 over
+    rotations up to ~1.5 rad and translations of metres), is element-wise the same for one twist or a
+    stack, and scale_motion is exp(f log T), so scaling by 2 is the motion applied twice."""
     from scipy.spatial.transform import RigidTransform
 
-    from accumulate.dynamic import scale_motions
+    from radsim.geometry import scale_motion, se3_exp, se3_log
 
     rng = np.random.default_rng(0)
     xi = np.vstack([rng.normal(size=(5, 6)) * [0.3, 0.3, 0.3, 3, 3, 3], np.zeros(6), [0, 0, 1e-9, 1, 2, 3]])
     T = RigidTransform.from_exp_coords(xi).as_matrix()
+    np.testing.assert_allclose(se3_exp(xi), T, atol=1e-12)
+    for k in range(len(xi)):  # a stack gives each twist's own bits (em-dicp relies on one-twist calls)
+        np.testing.assert_array_equal(se3_exp(xi)[k], se3_exp(xi[k]))
+    np.testing.assert_allclose(se3_log(T), xi, atol=1e-12)
     for f in (0.77, 1.54):
         ref = RigidTransform.from_exp_coords(xi * f).as_matrix()
-        np.testing.assert_allclose(scale_motions(T, f), ref, atol=1e-12)
+        np.testing.assert_allclose(scale_motion(T, f), ref, atol=1e-12)
+        np.testing.assert_array_equal(scale_motion(T, f)[2], scale_motion(T[2], f))
+    np.testing.assert_allclose(scale_motion(T, 2.0), T @ T, atol=1e-12)
+    assert scale_motion(np.zeros((0, 4, 4)), 0.5).shape == (0, 4, 4)

@@ -123,7 +123,7 @@ def test_oracle_is_exact_and_needs_truth():
     est = make_estimator("em-oracle").estimate_sequence(frames)
     assert est[0].reason == "first frame"
     np.testing.assert_allclose(est[2].T_cur_prev, exact(frames)[2])
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="truth"):
         make_estimator("em-oracle").update(frames[0].observation)
 
 

@@ -1,13 +1,15 @@
 """Ego-motion estimators, one interface, looked up by name.
 
->>> est = make_estimator("em-vrr")                # options as keyword arguments
+>>> est = make_estimator("em-vrr")                # options as keywords, or "em-vrr?threshold=0.2"
 >>> results = est.estimate_sequence(observations)  # one EgoEstimate per frame
 >>> est.update(obs)                                # streaming, causal methods only
 
 Every estimator returns, per frame, the radar's motion ``T_cur_prev`` (points of the previous
-radar scan's frame -> the current one's) or None with a reason. Methods read observations only;
-``em-oracle`` is the exception by construction: it is built from frames with truth
-(``OracleEgo().estimate_sequence(frames)``) and is the upper bound of every table.
+radar scan's frame -> the current one's) or None with a reason; the contract is
+:class:`~accumulate.ego.base.EgoEstimator`. Methods read observations only; ``em-oracle``
+(``reads_truth = True``) is the exception by construction: it is built from frames with truth
+(``OracleEgo().estimate_sequence(frames)``) and is the upper bound of every table. The names are
+registered in :mod:`accumulate.registry` (plug-ins add theirs, ``docs/plugins.md``).
 
 =============  ==========================================================================
 name           method
@@ -26,40 +28,21 @@ em-oracle      exact truth (:mod:`.oracle`)
 """
 from __future__ import annotations
 
-from functools import partial
+import importlib
 
-from ..registry import build
+from ..registry import ESTIMATORS, make_estimator
+from .base import EgoEstimate, EgoEstimator, PairwiseEstimator
 
-from .average import MovingAverageEgo
-from .base import EgoEstimate, EgoEstimator
-from .doppler import DopplerEgo, fit_radar_velocity
-from .doppler_icp import DopplerIcpEgo
-from .gicp import GicpEgo
-from .kalman import KalmanEgo
-from .objects import StaticObjectEgo
-from .oracle import OracleEgo
-from .pose import PoseEgo
-
-ESTIMATORS = {
-    "em-p": PoseEgo,
-    "em-g-lidar": partial(GicpEgo, sensor="lidar"),
-    "em-g-radar": partial(GicpEgo, sensor="radar"),
-    "em-dicp": DopplerIcpEgo,
-    "em-mg-lidar": partial(MovingAverageEgo, base="em-g-lidar"),
-    "em-vrr": partial(DopplerEgo, model="3d"),
-    "em-vrr-angle": partial(DopplerEgo, model="angle"),
-    "em-so": StaticObjectEgo,
-    "em-kf": KalmanEgo,
-    "em-oracle": OracleEgo,
-}
-
-NEEDS_LIDAR = ("em-g-lidar", "em-mg-lidar")
+# the estimator classes, imported on first use (GICP and the Kalman filter pull in their libraries)
+_LAZY = {"DopplerEgo": "doppler", "fit_radar_velocity": "doppler", "DopplerIcpEgo": "doppler_icp",
+         "GicpEgo": "gicp", "KalmanEgo": "kalman", "MovingAverageEgo": "average", "OracleEgo": "oracle",
+         "PoseEgo": "pose", "StaticObjectEgo": "objects"}
 
 
-def make_estimator(name: str, **options) -> EgoEstimator:
-    """Build the estimator registered as ``name`` with keyword ``options``."""
-    return build(ESTIMATORS, name, "ego-motion estimator", **options)
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["ESTIMATORS", "EgoEstimate", "EgoEstimator", "make_estimator", "fit_radar_velocity",
-           "DopplerEgo", "DopplerIcpEgo", "GicpEgo", "KalmanEgo", "MovingAverageEgo", "OracleEgo", "PoseEgo", "StaticObjectEgo"]
+__all__ = ["ESTIMATORS", "EgoEstimate", "EgoEstimator", "PairwiseEstimator", "make_estimator", *_LAZY]

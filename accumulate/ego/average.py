@@ -22,9 +22,10 @@ from collections import deque
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from radsim.geometry import make_T
+from radsim.geometry import make_T, scale_motion
 
-from .base import EgoEstimate, EgoEstimator, as_observation, retime_factor, scale_motion
+from ..timing import retime_factor
+from .base import EgoEstimate, EgoEstimator, as_observation
 
 
 def average_motions(Ts: list[np.ndarray]) -> np.ndarray:
@@ -40,7 +41,7 @@ class MovingAverageEgo(EgoEstimator):
 
     def __init__(self, base="em-g-lidar", window: int = 6, centred: bool = True, retime: bool = True,
                  base_options: dict | None = None) -> None:
-        from . import make_estimator
+        from ..registry import make_estimator
 
         if window < 1:
             raise ValueError("window must be >= 1")
@@ -48,14 +49,16 @@ class MovingAverageEgo(EgoEstimator):
             base = make_estimator(base, **{"retime": False, **(base_options or {})})
         self.base = base
         self.retime = retime
-        self.name = "em-mg-" + getattr(self.base, "name", "base").removeprefix("em-g-").removeprefix("em-")
+        self.name = "em-mg-" + (getattr(self.base, "name", None) or "base").removeprefix("em-g-").removeprefix("em-")
         self.window = window
         self.centred = centred
-        self.causal = not centred
+        self.causal = not centred and getattr(base, "causal", True)
+        self.needs_lidar = getattr(base, "needs_lidar", False)
+        self.reads_truth = getattr(base, "reads_truth", False)
         super().__init__()
 
     def reset(self) -> None:
-        super().reset()
+        self._prev = None
         self.base.reset()
         self._recent = deque(maxlen=self.window)
 
@@ -81,10 +84,9 @@ class MovingAverageEgo(EgoEstimator):
         return retime_factor(prev, cur)
 
     def update(self, obs) -> EgoEstimate:
-        if self.centred:
-            raise RuntimeError("centred em-mg needs future frames: use estimate_sequence(), or centred=False")
-        obs = as_observation(obs)
-        est = self.base.update(obs)
+        self.check_causal()  # centred: it needs future frames (use estimate_sequence, or centred=False)
+        item, obs = obs, as_observation(obs)
+        est = self.base.update(item if self.reads_truth else obs)
         if est.reason == "first frame":
             self._recent.clear()
         self._recent.append(est)
@@ -93,8 +95,9 @@ class MovingAverageEgo(EgoEstimator):
 
     def estimate_sequence(self, observations) -> list[EgoEstimate]:
         self.reset()
-        observations = [as_observation(o) for o in observations]
-        base = self.base.estimate_sequence(observations)
+        items = list(observations)
+        observations = [as_observation(o) for o in items]
+        base = self.base.estimate_sequence(items if self.reads_truth else observations)
         return self.smooth_sequence(base, observations)
 
     def smooth_sequence(self, base: list[EgoEstimate], observations=None) -> list[EgoEstimate]:

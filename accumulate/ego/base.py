@@ -1,22 +1,25 @@
-"""The estimator interface shared by every ego-motion method, and the motion helpers they reuse.
+"""The contract of every ego-motion estimator, and the motion helpers the built-in ones share.
 
-An estimator turns observations, in order, into one :class:`EgoEstimate` per frame: the radar's
-relative motion ``T_cur_prev`` (maps points of the previous radar scan's frame into the current
-one's), or ``None`` with a reason. Methods read :class:`radsim.frame.Observation` only; a
-:class:`radsim.frame.Frame` handed to them is reduced to its observation at the door, so no
-method can read the truth by accident (only :class:`accumulate.ego.oracle.OracleEgo` reads it).
+An estimator turns the frames of a sequence, in order, into one :class:`EgoEstimate` per frame:
+the radar's relative motion ``T_cur_prev`` or ``None`` with a reason. :class:`EgoEstimator`
+states the contract (write a plug-in against it, ``docs/plugins.md``); :class:`PairwiseEstimator`
+is the usual shape, a motion from each consecutive pair of scans. Methods read
+:class:`radsim.frame.Observation` only: a :class:`radsim.frame.Frame` handed to one is reduced to
+its observation at the door, so no method reads the truth by accident. Methods that read it on
+purpose (the oracle, the upper bound of every table) say so with ``reads_truth = True`` and are
+then handed whole Frames.
 """
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import RigidTransform
 
 from radsim.frame import Observation
-from radsim.geometry import inv_T
+from radsim.geometry import inv_T, se3_exp
 
-NOMINAL_INTERVAL = 0.1  #: VoD's delivery period (s): frames follow the 10 Hz lidar
+from ..registry import Capabilities
 
 
 @dataclass
@@ -44,64 +47,13 @@ def as_observation(item) -> Observation:
     return getattr(item, "observation", item)
 
 
-def radar_interval(prev: Observation, cur: Observation, nominal: float = NOMINAL_INTERVAL) -> tuple[float, str]:
-    """Time between the two radar scans and where it came from.
-
-    The radar's own capture stamps when both observations expose them (``"radar capture"``),
-    else the nominal delivery interval (``"nominal"``). VoD does not expose capture stamps, so on
-    VoD-like data every frame gets the nominal 0.1 s although the scans are 77 or 154 ms apart.
-    """
-    if prev.radar_timestamp is not None and cur.radar_timestamp is not None:
-        dt = float(cur.radar_timestamp) - float(prev.radar_timestamp)
-        if np.isfinite(dt) and dt > 0:
-            return dt, "radar capture"
-    return float(nominal), "nominal"
-
-
-def retime_factor(prev: Observation, cur: Observation) -> float | None:
-    """Ratio (radar capture interval) / (delivery interval), or None when capture stamps are hidden.
-
-    Motion measured between delivery ticks (odometry poses, lidar sweeps) becomes radar motion by
-    scaling its twist with this factor (exact for a constant twist over the two intervals).
-    """
-    if prev.radar_timestamp is None or cur.radar_timestamp is None:
-        return None
-    d_tick = float(cur.timestamp) - float(prev.timestamp)
-    d_radar = float(cur.radar_timestamp) - float(prev.radar_timestamp)
-    if not (np.isfinite(d_tick) and np.isfinite(d_radar)) or d_tick <= 0 or d_radar <= 0:
-        return None
-    return d_radar / d_tick
-
-
-def scale_motion(T: np.ndarray, factor: float) -> np.ndarray:
-    """``exp(factor * log(T))``: the same constant twist applied for ``factor`` times as long."""
-    xi = RigidTransform.from_matrix(T).as_exp_coords()
-    return RigidTransform.from_exp_coords(xi * factor).as_matrix()
-
-
-def se3_exp(rotvec: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """SE(3) exponential of one twist (closed form; same as ``RigidTransform.from_exp_coords``)."""
-    th2 = float(rotvec @ rotvec)
-    K = np.array([[0.0, -rotvec[2], rotvec[1]], [rotvec[2], 0.0, -rotvec[0]], [-rotvec[1], rotvec[0], 0.0]])
-    K2 = K @ K
-    if th2 < 1e-12:  # Taylor: error O(theta^4)
-        a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
-    else:
-        th = np.sqrt(th2)
-        a, b, c = np.sin(th) / th, (1.0 - np.cos(th)) / th2, (th - np.sin(th)) / (th2 * th)
-    T = np.eye(4)
-    T[:3, :3] = np.eye(3) + a * K + b * K2
-    T[:3, 3] = (np.eye(3) + b * K + c * K2) @ rho
-    return T
-
-
 def motion_from_twist(v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
     """``T_cur_prev`` of a sensor moving with a constant body twist for ``dt`` seconds.
 
     ``v`` (m/s) and ``w`` (rad/s) are the sensor's linear and angular velocity in its own frame.
     Its pose after ``dt`` in the old frame is ``T_prev_cur = exp(dt [w, v])``; we return the inverse.
     """
-    return inv_T(se3_exp(np.asarray(w, float) * dt, np.asarray(v, float) * dt))
+    return inv_T(se3_exp(np.concatenate([np.asarray(w, float) * dt, np.asarray(v, float) * dt])))
 
 
 def sensor_in_vehicle(T_ego_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,49 +69,87 @@ def default_T_ego_radar() -> np.ndarray:
     return SensorRig().T_ego_radar
 
 
-class EgoEstimator:
-    """Base class: causal, streaming estimators over consecutive pairs of observations.
+class EgoEstimator(Capabilities, abc.ABC):
+    """An ego-motion estimator: frames of a sequence in, one :class:`EgoEstimate` per frame out.
 
-    Subclasses implement :meth:`prepare` (per-frame work kept for the next pair, e.g. a
-    preprocessed cloud or a velocity fit) and :meth:`estimate` (the pair). The base class handles
-    the first frame of each sequence, the reduction of frames to observations and the final
-    finite-ness guard (an estimator never returns NaN).
+    Input: :class:`radsim.frame.Observation` objects of one or more sequences, in order
+    (``Observation.sequence`` changes at a sequence start; a method must not carry state across).
+    An observation holds the radar scan (``radar``: (N, 7) float32 VoD columns x, y, z (m, radar
+    frame), RCS (dBsm), ``v_r`` (m/s, negative approaching), ``v_r_compensated``, time), the lidar
+    sweep or None (``lidar``: (M, 4), lidar frame), ``calib`` (``T_camera_radar``, ...),
+    odometry ``poses`` at the delivery tick, ``labels`` (boxes in the radar frame), the delivery
+    ``timestamp`` (s) and, where the data exposes it, the radar's own ``radar_timestamp`` (s).
+
+    Output per frame: ``EgoEstimate.T_cur_prev``, a (4, 4) float64 rigid motion that maps points
+    of the previous radar scan's frame into the current scan's radar frame (metres, radians),
+    or None with a ``reason`` (always None with ``"first frame"`` at a sequence start). The exact
+    answer it is scored against is ``inv(T_world_radar(t_cur)) @ T_world_radar(t_prev)`` at the
+    two radar capture times. Never NaN: return None and say why.
+
+    Implement :meth:`update` (one frame in, its estimate out; causal) or subclass
+    :class:`PairwiseEstimator` and implement ``estimate(prev, cur, ...)``. A method that needs
+    future frames sets ``causal = False`` and overrides :meth:`estimate_sequence` instead.
+    :meth:`reset` forgets everything (it is called before each :meth:`estimate_sequence`).
+
+    Capabilities (:class:`accumulate.registry.Capabilities`): ``name``, ``needs_lidar``,
+    ``reads_truth`` (then it is handed Frames with ``.truth``), ``causal`` (streaming with
+    :meth:`update` and ``Accumulator(ego=...)`` need it).
     """
-
-    name = "base"
-    causal = True
 
     def __init__(self) -> None:
         self.reset()
 
     def reset(self) -> None:
         """Forget the past (start of a new sequence)."""
-        self._prev: Observation | None = None
+
+    @abc.abstractmethod
+    def update(self, item) -> EgoEstimate:
+        """The estimate of the next frame of the stream (an Observation, or a Frame for truth readers)."""
+
+    def estimate_sequence(self, items) -> list[EgoEstimate]:
+        """All frames of one sequence (or several, in order); resets first."""
+        self.reset()
+        return [self.update(o) for o in items]
+
+    def check_causal(self) -> None:
+        """Raise if this method cannot stream (``causal = False``): it needs future frames."""
+        if not self.causal:
+            raise ValueError(f"{self.name or type(self).__name__} is not causal (it needs future frames): "
+                             "run it with estimate_sequence(), not update() or Accumulator(ego=...)")
+
+
+class PairwiseEstimator(EgoEstimator):
+    """An estimator that finds the motion between each pair of consecutive scans.
+
+    Implement :meth:`estimate` (the pair) and, where per-scan work can be kept for the next pair
+    (a preprocessed cloud, a velocity fit), :meth:`prepare`. The base class handles the first
+    frame of each sequence, the reduction of frames to observations and the finiteness guard.
+    """
+
+    def reset(self) -> None:
+        self._prev = None
         self._prev_state = None
 
     def prepare(self, obs: Observation):
+        """Per-scan work, kept as ``prev_state`` / ``cur_state`` (default None)."""
         return None
 
     def first_frame(self, obs: Observation, state) -> EgoEstimate:
+        """The estimate at a sequence start (no motion)."""
         return EgoEstimate(None, "first frame")
 
+    @abc.abstractmethod
     def estimate(self, prev: Observation, cur: Observation, prev_state, cur_state) -> EgoEstimate:
-        raise NotImplementedError
+        """``T_cur_prev`` from the previous scan ``prev`` to the current one ``cur``."""
 
-    def update(self, obs) -> EgoEstimate:
-        """Process the next observation of the stream; returns the motion from the previous one."""
-        obs = as_observation(obs)
+    def update(self, item) -> EgoEstimate:
+        obs = item if self.reads_truth else as_observation(item)
         state = self.prepare(obs)
         prev, prev_state = self._prev, self._prev_state
         self._prev, self._prev_state = obs, state
         if prev is None or prev.sequence != obs.sequence:
             return self.first_frame(obs, state)
         return finite_or_none(self.estimate(prev, obs, prev_state, state))
-
-    def estimate_sequence(self, observations) -> list[EgoEstimate]:
-        """All frames of one sequence (or several, in order); resets first."""
-        self.reset()
-        return [self.update(o) for o in observations]
 
 
 def finite_or_none(est: EgoEstimate) -> EgoEstimate:

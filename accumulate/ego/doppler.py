@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import (NOMINAL_INTERVAL, EgoEstimate, EgoEstimator, default_T_ego_radar, motion_from_twist,
-                   radar_interval, sensor_in_vehicle)
+from ..timing import NOMINAL_INTERVAL, scan_interval
+from .base import EgoEstimate, PairwiseEstimator, default_T_ego_radar, motion_from_twist, sensor_in_vehicle
 
 MODELS = ("3d", "2d", "angle")
 
@@ -144,7 +144,7 @@ def yaw_rate_from_lever_arm(v_radar: np.ndarray, T_ego_radar: np.ndarray) -> tup
     return v, w
 
 
-class DopplerEgo(EgoEstimator):
+class DopplerEgo(PairwiseEstimator):
     """``em-vrr``: RANSAC + least squares on the radial velocities of each scan.
 
     Options: ``model`` ("3d", "2d", "angle"), ``yaw_rate`` (lever-arm yaw, not with "angle"),
@@ -204,6 +204,6 @@ class DopplerEgo(EgoEstimator):
         prev_twist = prev_state[1]
         if self.integrate == "trapezoid" and prev_twist is not None:
             v, w = 0.5 * (v + prev_twist[0]), 0.5 * (w + prev_twist[1])
-        dt, source = radar_interval(prev, cur, self.nominal_interval)
+        dt, source = scan_interval(prev, cur, self.nominal_interval)
         info.update(dt=dt, dt_source=source, yaw_rate=yaw)
         return EgoEstimate(motion_from_twist(v, w, dt), None, fit.velocity.copy(), info)

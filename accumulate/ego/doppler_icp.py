@@ -35,7 +35,7 @@ Initial twist: ``em-vrr``'s (Doppler velocity, lever-arm yaw rate), so the solve
 answer and geometry refines the rotation and, with ``interval="estimate"``, the interval.
 
 Interval ``dt``: the radar capture interval when the observations expose capture stamps
-(:func:`accumulate.ego.base.radar_interval`, as ``em-vrr``). Without stamps, ``interval="auto"``
+(:func:`accumulate.timing.scan_interval`, as ``em-vrr``). Without stamps, ``interval="auto"``
 takes the nominal 0.1 s (then the Doppler term fixes the translation to ``v dt_nominal`` and
 em-dicp inherits em-vrr's timing error: 12-13 cm median on the simulated drives), while
 ``interval="estimate"`` (default) makes ``1/dt`` a seventh unknown, initialised at the nominal
@@ -51,7 +51,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .base import NOMINAL_INTERVAL, EgoEstimate, EgoEstimator, radar_interval, se3_exp
+from radsim.geometry import se3_exp, se3_log
+
+from ..timing import NOMINAL_INTERVAL, scan_interval
+from .base import EgoEstimate, PairwiseEstimator
 from .doppler import DopplerEgo
 
 KERNELS = ("tukey", "huber")
@@ -119,7 +122,7 @@ class _Scan:
         self.u = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
 
 
-class DopplerIcpEgo(EgoEstimator):
+class DopplerIcpEgo(PairwiseEstimator):
     """``em-dicp``: Doppler-ICP on consecutive radar scans (see the module docstring).
 
     Options: ``lam`` (Doppler share of the cost), ``kernel`` ("tukey", "huber"),
@@ -195,10 +198,10 @@ class DopplerIcpEgo(EgoEstimator):
             if n < self.min_points:
                 self._last = None
                 return EgoEstimate(None, f"too few points in the {which} scan ({n} < {self.min_points})")
-        dt, source = radar_interval(prev, cur, self.nominal_interval)
+        dt, source = scan_interval(prev, cur, self.nominal_interval)
         init = self.vrr.estimate(prev, cur, vrr_prev, vrr_cur)
         if init.ok:
-            xi0 = _log(np.linalg.inv(init.T_cur_prev))
+            xi0 = se3_log(np.linalg.inv(init.T_cur_prev))
             xi0 *= dt / init.info["dt"]  # same twist, this estimator's interval (identical by construction)
             init_source = "em-vrr"
         elif self._last is not None:
@@ -217,7 +220,7 @@ class DopplerIcpEgo(EgoEstimator):
         self._last = (xi, dt_est)
         info["dt"] = dt_est
         velocity = xi[3:] / dt_est
-        return EgoEstimate(np.linalg.inv(se3_exp(xi[:3], xi[3:])), None, velocity, info)
+        return EgoEstimate(np.linalg.inv(se3_exp(xi)), None, velocity, info)
 
     def _solve(self, prev: _Scan, cur: _Scan, xi0: np.ndarray, dt: float, fit_dt: bool) -> dict:
         lam, kern = self.lam, self.kernel
@@ -243,7 +246,7 @@ class DopplerIcpEgo(EgoEstimator):
         it = 0
         n_geo = 0
         for it in range(1, self.max_iterations + 1):
-            T = se3_exp(xi[:3], xi[3:])
+            T = se3_exp(xi)
             R = T[:3, :3]
             x = p @ R.T + T[:3, 3]
             dist, j = tree.query(x, distance_upper_bound=self.max_correspondence)
@@ -256,7 +259,7 @@ class DopplerIcpEgo(EgoEstimator):
             for a in range(6):
                 d = np.zeros(6)
                 d[a] = h
-                dT = (se3_exp(*np.split(xi + d, 2)) - se3_exp(*np.split(xi - d, 2))) / (2 * h)
+                dT = (se3_exp(xi + d) - se3_exp(xi - d)) / (2 * h)
                 Jg[:, :, a] = p @ dT[:3, :3].T + dT[:3, 3]
             if fit_dt:
                 Jg[:, :, 6] = 0.0
@@ -266,7 +269,7 @@ class DopplerIcpEgo(EgoEstimator):
                 Jd[:, 6] = (u @ xi[3:]) / self.sigma_v
 
             def residuals(xi_, k_):
-                T_ = se3_exp(xi_[:3], xi_[3:])
+                T_ = se3_exp(xi_)
                 rg = p @ T_[:3, :3].T + T_[:3, 3] - q
                 m = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", rg, Cinv, rg), 0.0))
                 ed = (vr + k_ * (u @ xi_[3:])) / self.sigma_v
@@ -319,8 +322,3 @@ class DopplerIcpEgo(EgoEstimator):
             return {"reason": f"interval out of bounds ({dt_est:.3f} s)", "info": info}
         return {"reason": None, "xi": xi, "dt": dt_est, "info": info}
 
-
-def _log(T: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import RigidTransform
-
-    return RigidTransform.from_matrix(T).as_exp_coords()

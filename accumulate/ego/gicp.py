@@ -20,16 +20,17 @@ points)``; otherwise the estimate is None with the reason. The initial guess is 
 frame's estimate (constant velocity; identity for the first pair). Lidar motion is mapped into
 the radar frame with the calibration, ``T_radar = inv(T_lidar_radar) @ T_lidar @ T_lidar_radar``,
 and, where capture stamps are exposed (``retime=True``), rescaled from the lidar ticks to the
-radar captures (:func:`accumulate.ego.base.retime_factor`).
+radar captures (:func:`accumulate.timing.retime_factor`).
 """
 from __future__ import annotations
 
 import numpy as np
 import small_gicp
 
-from radsim.geometry import inv_T
+from radsim.geometry import inv_T, scale_motion
 
-from .base import EgoEstimate, EgoEstimator, retime_factor, scale_motion
+from ..timing import retime_factor
+from .base import EgoEstimate, PairwiseEstimator
 
 DEFAULTS = {
     "lidar": dict(min_range=3.0, max_range=80.0, ground_clearance=0.3, downsampling_resolution=0.25,
@@ -60,7 +61,7 @@ def above_ground(xyz: np.ndarray, clearance: float | None, near: float = 20.0) -
     return xyz[xyz[:, 2] > z_ground + clearance]
 
 
-class GicpEgo(EgoEstimator):
+class GicpEgo(PairwiseEstimator):
     """``em-g-lidar`` (``sensor="lidar"``) or ``em-g-radar`` (``sensor="radar"``).
 
     Options (defaults per sensor in ``DEFAULTS``): ``min_range``, ``max_range``, ``ground_clearance``,
@@ -81,6 +82,7 @@ class GicpEgo(EgoEstimator):
             raise TypeError(f"unknown options {sorted(unknown)}")
         self.sensor = sensor
         self.name = f"em-g-{sensor}"
+        self.needs_lidar = sensor == "lidar"
         self.opt = {**DEFAULTS[sensor], **options}
         if not self.opt["downsampling_resolution"] > 0:
             raise ValueError("downsampling_resolution must be > 0 (0 keeps a single point in small_gicp)")

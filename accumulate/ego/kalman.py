@@ -21,12 +21,11 @@ from __future__ import annotations
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
-from scipy.spatial.transform import RigidTransform
 
-from radsim.geometry import inv_T
+from radsim.geometry import inv_T, se3_log
 
-from .base import (NOMINAL_INTERVAL, EgoEstimate, EgoEstimator, as_observation, default_T_ego_radar, motion_from_twist,
-                   radar_interval, sensor_in_vehicle)
+from ..timing import NOMINAL_INTERVAL, scan_interval
+from .base import EgoEstimate, EgoEstimator, as_observation, default_T_ego_radar, motion_from_twist, sensor_in_vehicle
 from .doppler import DopplerEgo
 from .pose import PoseEgo
 
@@ -74,7 +73,7 @@ class KalmanEgo(EgoEstimator):
         if not est.ok or not d_tick > 0:
             return None
         T_ego = self.T_ego_radar @ est.T_cur_prev @ inv_T(self.T_ego_radar)  # T_egocur_egoprev
-        xi = RigidTransform.from_matrix(inv_T(T_ego)).as_exp_coords() / d_tick  # [w, v] body twist
+        xi = se3_log(inv_T(T_ego)) / d_tick  # [w, v] body twist
         return np.array([xi[3], xi[2]]), self.odom_R
 
     # -- filter -------------------------------------------------------------------------------
@@ -126,10 +125,10 @@ class KalmanEgo(EgoEstimator):
             self.kf = self._init_filter(*first)
             if prev is None:
                 return EgoEstimate(None, "first frame", self.radar_twist(self.kf.x)[0], info)
-            dt, source = radar_interval(prev, obs, self.nominal_interval)
+            dt, source = scan_interval(prev, obs, self.nominal_interval)
             x_prev = x = self.kf.x.copy()  # initialised mid-sequence: constant twist over the interval
         else:
-            dt, source = radar_interval(prev, obs, self.nominal_interval)
+            dt, source = scan_interval(prev, obs, self.nominal_interval)
             x_prev = self.kf.x.copy()
             self._predict(dt)
             if vrr is not None:

@@ -26,9 +26,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from radsim.geometry import apply_T, make_T
+from radsim.geometry import apply_T, make_T, scale_motion
 
-from .base import EgoEstimate, EgoEstimator, retime_factor, scale_motion
+from ..timing import retime_factor
+from .base import EgoEstimate, PairwiseEstimator
 from .pose import PoseEgo
 
 STATIC_CLASSES = ("bicycle_rack", "bicycle", "human_depiction", "Car", "truck", "vehicle_other",
@@ -51,7 +52,7 @@ def spread(points: np.ndarray) -> float:
     return float(s[1] / np.sqrt(len(points)))
 
 
-class StaticObjectEgo(EgoEstimator):
+class StaticObjectEgo(PairwiseEstimator):
     """``em-so``. Options: ``classes``, ``gate`` (m), ``min_spread`` (m), ``use_odometry``, ``retime``,
     ``trim_factor``, ``trim_floor`` (m)."""
 

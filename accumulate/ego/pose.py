@@ -4,15 +4,16 @@
 The poses are sampled at the delivery tick (the lidar time), so this is the radar's motion
 between two *ticks*. Where the observation exposes the radar's capture stamps
 (``retime=True``, the default), the tick motion is rescaled to the capture interval
-(:func:`accumulate.ego.base.retime_factor`); VoD exposes none, so on VoD this is the paper's EM-P.
+(:func:`accumulate.timing.retime_factor`); VoD exposes none, so on VoD this is the paper's EM-P.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from radsim.geometry import inv_T
+from radsim.geometry import inv_T, scale_motion
 
-from .base import EgoEstimate, EgoEstimator, retime_factor, scale_motion
+from ..timing import retime_factor
+from .base import EgoEstimate, PairwiseEstimator
 
 POSE_FRAMES = {"odom": "T_odom_camera", "map": "T_map_camera", "utm": "T_utm_camera"}
 
@@ -22,7 +23,7 @@ def pose_chain(T_camera_radar: np.ndarray, T_x_camera_i: np.ndarray, T_x_camera_
     return inv_T(T_camera_radar) @ inv_T(T_x_camera_j) @ T_x_camera_i @ T_camera_radar
 
 
-class PoseEgo(EgoEstimator):
+class PoseEgo(PairwiseEstimator):
     """``em-p``. Options: ``pose`` ("odom", "map" or "utm"), ``retime`` (use exposed capture stamps)."""
 
     name = "em-p"

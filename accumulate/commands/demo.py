@@ -10,11 +10,14 @@ truth, and writes a report::
     OUT/translation.png           per-frame forward translation of every estimator beside the truth
     OUT/bev_5scans.png            a 5-scan accumulation: no correction / ego only / ego + dynamic
 
-Runs in about a minute on 2 cores (``--frames`` trades time for statistics).
+Runs in about a minute on 2 cores (``--frames`` trades time for statistics). ``--ego`` and
+``--dyn`` choose the methods (default ``all``: every registered one, plug-ins included); they take
+registered names or ``package.module:Class[?key=value&...]``, as every scoring command does.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -23,13 +26,15 @@ from tqdm import tqdm
 
 from radsim.geometry import inv_T
 
-from .accumulator import Accumulator
-from .dynamic import CORRECTORS
-from .ego.oracle import exact_motion
-from .ego.score import BASELINE, SUMMARY_COLUMNS, markdown_table, run_method, score_methods, write_csv
-from .scoring import COLUMNS, TABLE_COLUMNS, score_accumulation
+from ..accumulator import Accumulator
+from ..ego.oracle import exact_motion
+from ..evaluation.accumulation import COLUMNS, TABLE_COLUMNS, score_accumulation
+from ..evaluation.ego import BASELINE, SUMMARY_COLUMNS, data_allows, run_method, score_methods, select_estimators
+from ..registry import CORRECTORS
+from ..reporting import markdown_table, write_csv
 
-EGO_FOR_DYN = ("em-p", "em-vrr", "em-oracle")  # ego rows crossed with every corrector
+EGO_FOR_DYN = ("em-p", "em-vrr", "em-oracle")  # ego rows crossed with every corrector (with --ego all)
+BOTH = ("none", "dyn-oracle")  # correctors crossed with every ego row
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,6 +43,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--frames", type=int, default=50, help="delivered frames (10 Hz) to simulate")
     parser.add_argument("--scans", type=int, default=5, help="accumulation horizon")
+    parser.add_argument("--ego", nargs="+", default=["all"],
+                        help="'all', ego-motion estimator names or package.module:Class[?key=value]")
+    parser.add_argument("--dyn", nargs="+", default=["all"],
+                        help="'all', dynamic corrector names or package.module:Class[?key=value]")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -51,30 +60,43 @@ def run(args) -> int:
 
     sim = Simulator(args.scenario, seed=args.seed, frames=args.frames, lidar=True)
     frames = [sim.frame(j) for j in tqdm(range(len(sim)), desc="simulate", unit="frame", disable=quiet)]
+    try:
+        egos, notes = select_estimators(frames, args.ego)
+        dyns, dyn_notes = CORRECTORS.select(args.dyn, **data_allows(frames))
+    except ValueError as e:
+        print(f"radsim demo: {e}", file=sys.stderr)
+        return 2
+    for note in notes + dyn_notes:
+        print(f"radsim demo: {note}", file=sys.stderr)
+    truth_readers = {m.name for m in egos if getattr(m, "reads_truth", False)}
+    # every ego row with `none` and `dyn-oracle`; the other correctors with a few ego rows
+    # (every chosen one when they were named)
+    crossed = [m for m in egos if getattr(m, "name", m) in EGO_FOR_DYN] if args.ego == ["all"] else egos
+    both = [d for d in dyns if d.name in BOTH]
+    others = [d for d in dyns if d.name not in BOTH]
 
     with tqdm(total=3, desc="score", unit="step", disable=quiet) as bar:
         bar.set_postfix_str("ego-motion")
-        ego_rows, per_frame, estimates = score_methods(frames, "all")
+        ego_rows, per_frame, estimates = score_methods(frames, egos)
         estimates = {name: [ests] for name, ests in estimates.items()}  # one sequence
         write_csv(out / "ego_results.csv", ego_rows, SUMMARY_COLUMNS)
         bar.update()
         bar.set_postfix_str("accumulation, every estimator")
-        rows = score_accumulation([frames], egos="all", dyns=["none", "dyn-oracle"], scans=args.scans,
-                                  estimates=estimates)
+        rows = score_accumulation([frames], egos=egos, dyns=both, scans=args.scans,
+                                  estimates=estimates) if both else []
         bar.update()
         bar.set_postfix_str("accumulation, every corrector")
-        rows += score_accumulation([frames], egos=list(EGO_FOR_DYN),
-                                   dyns=[d for d in CORRECTORS if d not in ("none", "dyn-oracle")], scans=args.scans,
-                                   estimates=estimates)
+        rows += score_accumulation([frames], egos=crossed, dyns=others, scans=args.scans,
+                                   estimates=estimates) if others and crossed else []
         rows.sort(key=lambda r: (r["ego"], r["dyn"]))
         write_csv(out / "accumulation_results.csv", rows, COLUMNS)
         bar.update()
 
-    translation_plot(frames, per_frame, out / "translation.png")
+    translation_plot(frames, per_frame, out / "translation.png", hide=truth_readers)
     ref = _busiest_frame(frames, args.scans)
     bev_panels(frames, ref, args.scans, out / "bev_5scans.png")
     elapsed = time.perf_counter() - t_start
-    report = _report(sim, frames, ego_rows, rows, args, ref, elapsed)
+    report = _report(sim, frames, ego_rows, rows, args, ref, elapsed, truth_readers)
     (out / "report.md").write_text(report)
     print(report)
     print(f"report written to {out / 'report.md'}")
@@ -83,8 +105,11 @@ def run(args) -> int:
 
 # --- figures ---------------------------------------------------------------------------------
 
-def translation_plot(frames, per_frame, path: Path) -> None:
-    """Per-frame forward translation of each estimator beside the exact radar motion (Fig. 2 style)."""
+def translation_plot(frames, per_frame, path: Path, hide=()) -> None:
+    """Per-frame forward translation of each estimator beside the exact radar motion (Fig. 2 style).
+
+    ``hide``: methods not drawn (those that read the truth: the exact line is theirs).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,7 +118,7 @@ def translation_plot(frames, per_frame, path: Path) -> None:
     k = np.arange(1, len(frames))
     exact = [-exact_motion(a.truth, b.truth)[0, 3] for a, b in zip(frames, frames[1:])]
     fig, ax = plt.subplots(figsize=(10, 4))
-    methods = sorted({r["method"] for r in per_frame} - {"em-oracle", BASELINE})
+    methods = sorted({r["method"] for r in per_frame} - set(hide) - {BASELINE})
     for name in methods:
         rows = [r for r in per_frame if r["method"] == name and r["tx_m"] != ""]
         ax.plot([r["frame"] for r in rows], [r["tx_m"] for r in rows], ".-", lw=1, ms=3, label=name)
@@ -145,9 +170,9 @@ def _caption(img: np.ndarray, text: str) -> np.ndarray:
 
 # --- report ---------------------------------------------------------------------------------
 
-def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed) -> str:
+def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed, truth_readers=()) -> str:
     ego_sorted = sorted(ego_rows, key=lambda r: (np.nan_to_num(r["rpe_trans_median_m"], nan=np.inf)))
-    best = next(r for r in ego_sorted if r["method"] not in ("em-oracle", BASELINE))
+    best = next((r for r in ego_sorted if r["method"] not in {*truth_readers, BASELINE}), None)
     none_rows = [r for r in acc_rows if r["dyn"] == "none" and r["ego"] == "em-p"]
     dyn_rows = [r for r in acc_rows if r["ego"] == "em-p" and r["dyn"] != "none"]
     best_dyn = min(dyn_rows, key=lambda r: np.nan_to_num(r["dynamic_err_median_m"], nan=np.inf)) if dyn_rows else None
@@ -165,10 +190,10 @@ def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed) -> str:
         "",
         markdown_table(ego_rows, SUMMARY_COLUMNS),
         "",
-        f"Best non-oracle estimator by median translation error: **{best['method']}** "
-        f"({best['rpe_trans_median_m'] * 100:.1f} cm per frame). Without exposed radar capture times every "
-        "estimator that assumes 0.1 s between scans inherits the 13/10 Hz timing error "
-        "(see `translation.png`).",
+        (f"Best non-oracle estimator by median translation error: **{best['method']}** "
+         f"({best['rpe_trans_median_m'] * 100:.1f} cm per frame). " if best is not None else "")
+        + "Without exposed radar capture times every estimator that assumes 0.1 s between scans inherits "
+        "the 13/10 Hz timing error (see `translation.png`).",
         "",
         "![translation](translation.png)",
         "",

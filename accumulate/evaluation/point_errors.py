@@ -26,10 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from radsim.boxes import inside_object_box
 from radsim.frame import STATIC
-from radsim.geometry import inv_T
-
-from .dynamic import apply_per_point
+from radsim.geometry import apply_per_point, inv_T
 
 MOVING_SPEED = 0.1  # m/s
 TAIL_MARGIN = 0.2  # m
@@ -109,10 +108,7 @@ def point_errors(acc, frames, moving_speed: float = MOVING_SPEED, tail_margin: f
             rows = which[dyn]
             T_obj_ref = inv_T(T_body[rows])  # ref radar -> object frame at t_ref
             q = np.einsum("nij,nj->ni", T_obj_ref[:, :3, :3], xyz[a:b][dyn]) + T_obj_ref[:, :3, 3]
-            size = ts.objects.size[rows]
-            m = tail_margin
-            inside = ((np.abs(q[:, 0]) <= size[:, 0] / 2 + m) & (np.abs(q[:, 1]) <= size[:, 1] / 2 + m)
-                      & (q[:, 2] >= -m) & (q[:, 2] <= size[:, 2] + m))
+            inside = inside_object_box(q, ts.objects.size[rows], tail_margin)
             out = np.zeros(b - a, bool)
             out[dyn] = ~inside
             outside[a:b] = out

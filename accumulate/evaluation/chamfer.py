@@ -1,7 +1,5 @@
-"""Ego-motion metrics: relative pose error against exact truth, and the paper's symmetric Chamfer
-distance (sCD) on static lidar points of consecutive frames.
+"""The paper's symmetric Chamfer distance (sCD) of an ego-motion estimate, on static lidar points.
 
-- RPE per frame: ``E = inv(T_gt) @ T_est``; translation ``|t_E|`` (m), rotation angle of ``R_E`` (deg).
 - sCD: the previous frame's static lidar points, moved into the current lidar frame by the
   estimated motion, against the current frame's static lidar points: the mean nearest-neighbour
   distance from each cloud to the other, averaged over both directions (m). The radar-frame
@@ -24,28 +22,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radsim.frame import STATIC, Labels
+from radsim.boxes import points_in_boxes
+from radsim.frame import STATIC
+from radsim.geometry import apply_T, inv_T
 
-from .ego.gicp import above_ground
-from radsim.geometry import apply_T, inv_T, relative_pose_error
-
-
-def rpe(T_est: np.ndarray, T_gt: np.ndarray) -> tuple[float, float]:
-    """Relative pose error of one estimate: (translation m, rotation deg)."""
-    t, r = relative_pose_error(T_est, T_gt)
-    return float(t), float(np.rad2deg(r))
-
-
-def points_in_boxes(xyz: np.ndarray, labels: Labels, margin: float = 0.0) -> np.ndarray:
-    """Mask of points (same frame as the labels: radar) inside any box grown by ``margin`` per side."""
-    inside = np.zeros(len(xyz), bool)
-    for c, s, yaw in zip(labels.center, labels.size, labels.yaw):
-        d = xyz - c
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        lx, ly = cy * d[:, 0] + sy * d[:, 1], -sy * d[:, 0] + cy * d[:, 1]
-        half = s / 2 + margin
-        inside |= (np.abs(lx) <= half[0]) & (np.abs(ly) <= half[1]) & (np.abs(d[:, 2]) <= half[2])
-    return inside
+from ..ego.gicp import above_ground
 
 
 def static_lidar_points(obs, truth=None, min_range: float = 3.0, max_range: float = 50.0,
