@@ -64,6 +64,7 @@ def test_accumulate_cli_on_generated_tree(tmp_path):
 @pytest.mark.parametrize("script,args", [
     ("score_dataset.py", ["--frames", "4", "--sequences", "1", "--scans", "3"]),
     ("accumulate_vod.py", []),
+    ("score_plugin.py", ["--frames", "6"]),
 ])
 def test_examples_run(script, args, tmp_path, monkeypatch, capsys, request):
     if script == "accumulate_vod.py":  # the real frames, wherever conftest finds them (or skipped)
@@ -77,6 +78,17 @@ def test_examples_run(script, args, tmp_path, monkeypatch, capsys, request):
         rows = list(csv.DictReader(open(out / "scores" / "accumulation_results.csv")))
         oracle = [r for r in rows if r["ego"] == "em-oracle" and r["dyn"] == "dyn-oracle"]
         assert oracle and float(oracle[0]["static_err_median_m"]) < 1e-6
+    elif script == "score_plugin.py":  # the plug-in's methods scored by name beside the built-in ones
+        from accumulate import CORRECTORS, ESTIMATORS
+
+        for name in [m for m in sys.modules if m.startswith("radsim_cv")]:  # first leave no plug-in behind
+            del sys.modules[name]
+        ESTIMATORS.unregister("em-cv"), CORRECTORS.unregister("dyn-shift")
+        sys.path.remove(str(ROOT / "examples" / "plugin"))
+        ego = [r["method"] for r in csv.DictReader(open(out / "ego_results.csv"))]
+        assert ego == ["em-cv", "em-cv?speed=8", "em-p", "em-vrr", "em-oracle", "no-correction"]
+        rows = list(csv.DictReader(open(out / "accumulation_results.csv")))
+        assert {r["dyn"] for r in rows} == {"none", "dyn-gt", "dyn-shift"}
     else:  # an accumulated tree with one cloud per source frame
         clouds = sorted((out / "radar_5frames" / "training" / "velodyne").glob("*.bin"))
         assert len(clouds) == 3 and "wrote" in capsys.readouterr().out

@@ -18,3 +18,34 @@ def test_demo_writes_a_report_with_every_method(tmp_path):
     oracle = next(r for r in acc if r["ego"] == "em-oracle" and r["dyn"] == "dyn-oracle")
     assert float(oracle["static_err_median_m"]) < 1e-6 and float(oracle["dynamic_err_median_m"]) < 1e-6
     assert {r["dyn"] for r in acc} >= {"none", "dyn-gt", "dyn-vrr", "dyn-oracle"}
+
+
+class HalfDoppler:
+    """A duck-typed estimator (no base class): em-vrr's motion, halved. Given as module:Class."""
+
+    name = "em-half"
+
+    def __init__(self):
+        from accumulate import make_estimator
+
+        self.vrr = make_estimator("em-vrr")
+
+    def reset(self):
+        self.vrr.reset()
+
+    def estimate_sequence(self, observations):
+        from accumulate import EgoEstimate
+        from radsim.geometry import scale_motion
+
+        return [EgoEstimate(None if e.T_cur_prev is None else scale_motion(e.T_cur_prev, 0.5), e.reason)
+                for e in self.vrr.estimate_sequence(observations)]
+
+
+def test_demo_takes_named_and_module_class_methods(tmp_path):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--frames", "6", "--scans", "3", "--no-progress",
+                 "--ego", "em-p", f"{__name__}:HalfDoppler", "--dyn", "none", "dyn-gt?margin=0.3"]) == 0
+    ego = [r["method"] for r in csv.DictReader(open(out / "ego_results.csv"))]
+    assert ego == ["em-p", "em-half", "no-correction"]
+    acc = {(r["ego"], r["dyn"]) for r in csv.DictReader(open(out / "accumulation_results.csv"))}
+    assert acc == {(e, d) for e in ("em-p", "em-half") for d in ("none", "dyn-gt?margin=0.3")}
