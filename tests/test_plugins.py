@@ -310,8 +310,8 @@ def test_lidar_methods_left_out_of_all_on_radar_only_data(straight, tmp_path, ca
     assert "radsim score-accumulation: left out em-g-lidar, em-mg-lidar: they need lidar and the frames have none" in err
     assert main(["score-accumulation", "--scenario", "straight", "--frames", "3", "--ego", "em-g-lidar",
                  "--dyn", "none", "--out", str(tmp_path)]) == 2
-    assert capsys.readouterr().err.strip().splitlines()[-1] == \
-        "radsim score-accumulation: em-g-lidar needs lidar and these frames have none"
+    assert capsys.readouterr().err.strip().splitlines() == [  # refused before simulating, naming the option
+        "radsim score-accumulation: em-g-lidar needs lidar and these frames have none (add --lidar to simulate it)"]
 
 
 def test_truth_readers_refused_on_real_data(vod_example, tmp_path, capsys):

@@ -15,45 +15,47 @@ truth (simulated data, or a ``radsim generate`` tree).
 """
 from __future__ import annotations
 
-import sys
+from pathlib import Path
+
+from radsim.cli import at_least, note, progress, report_to
+from radsim.errors import OptionError
+from radsim.outputs import check_separate, refuse_dataset
 
 from ..evaluation.accumulation import score_accumulation
-from ..evaluation.ego import data_allows, select_estimators
 from ..registry import CORRECTORS
 from ..reporting import write_accumulation_results
-from .sources import add_source_arguments, describe_source, load_sequences
+from .sources import add_source_arguments, choose_correctors, choose_estimators, load_sequences, needs_lidar, resolve_source
 
 
 def add_arguments(parser) -> None:
     add_source_arguments(parser, "a VoD-layout tree with truth (written by radsim generate)",
-                         "frames per sequence (simulation) or first N per clip")
-    parser.add_argument("--sequences", type=int, default=1, help="simulated sequences (seed fixed, sequence 0..K-1)")
-    parser.add_argument("--lidar", action="store_true", help="simulate/read the lidar (needed by em-g-lidar, em-mg-lidar)")
+                         "frames per sequence (simulation) or first N per clip", sequences=True)
     parser.add_argument("--ego", nargs="+", default=["all"],
                         help="'all', ego-motion estimator names or package.module:Class[?key=value]")
     parser.add_argument("--dyn", nargs="+", default=["all"],
                         help=f"'all', names ({', '.join(CORRECTORS)}) or package.module:Class[?key=value]")
-    parser.add_argument("--scans", nargs="+", type=int, default=[5], help="horizon(s) N")
-    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--scans", nargs="+", type=at_least(1), default=[5], help="horizon(s) N")
+    parser.add_argument("--out", required=True, help="output folder for the tables")
 
 
 def run(args) -> int:
-    try:
-        seqs = load_sequences(args)
-        frames = [f for s in seqs for f in s]
-        egos, notes = select_estimators(frames, args.ego)
-        dyns, dyn_notes = CORRECTORS.select(args.dyn, **data_allows(frames))
-        for note in notes + dyn_notes:
-            print(f"radsim score-accumulation: {note}", file=sys.stderr)
-
-        def progress(done, total, label):
-            print(f"\r[{done}/{total}] {label:<40}", end="", file=sys.stderr, flush=True)
-
-        rows = score_accumulation(seqs, egos, dyns, args.scans, progress=progress)
-        print(file=sys.stderr)
-    except (ValueError, TypeError) as e:
-        print(f"radsim score-accumulation: {e}", file=sys.stderr)
-        return 2
-    title = f"Accumulation scores: {describe_source(args)}, {len(frames)} frames in {len(seqs)} sequences"
+    source = resolve_source(args)
+    if not source.truth:
+        raise OptionError(f"--data {args.data} has no exact truth (no ground_truth/NNNNN.npz: real data); "
+                          "accumulation is scored against it: use a radsim generate tree or --scenario")
+    refuse_dataset(args.out)
+    if source.data is not None:
+        check_separate(args.out, source.data)
+    egos, notes = choose_estimators(args.ego, source)
+    dyns, dyn_notes = choose_correctors(args.dyn, source)
+    for line in notes + dyn_notes:
+        note(args, line)
+    seqs = load_sequences(args, source, lidar=needs_lidar(egos, dyns))
+    frames = [f for s in seqs for f in s]
+    with progress(desc="score", unit="row", quiet=args.quiet) as bar:
+        rows = score_accumulation(seqs, egos, dyns, args.scans, progress=report_to(bar))
+    title = f"Accumulation scores: {source.describe(args)}, {len(frames)} frames in {len(seqs)} sequences"
     print(write_accumulation_results(args.out, rows, title))
+    out = Path(args.out)
+    print(f"wrote {out / 'accumulation_results.csv'} and {out / 'accumulation_results.md'}")
     return 0

@@ -15,36 +15,43 @@ table. ``no-correction`` (identity motion) is the sCD baseline, as in the paper'
 """
 from __future__ import annotations
 
-import sys
+from pathlib import Path
 
-from ..evaluation.ego import score_methods, select_estimators
+from radsim.cli import note, progress, report_to
+from radsim.errors import OptionError
+from radsim.outputs import check_separate, refuse_dataset
+
+from ..evaluation.ego import score_methods
 from ..registry import ESTIMATORS
 from ..reporting import write_ego_results
-from .sources import add_source_arguments, describe_source, load_frames
+from .sources import add_source_arguments, choose_estimators, load_frames, needs_lidar, resolve_source
 
 
 def add_arguments(parser) -> None:
-    add_source_arguments(parser, "a VoD-layout directory (real data: sCD only)",
-                         "number of frames (simulation) or first N (data)")
+    add_source_arguments(parser, "a VoD-layout tree (real data: sCD only)",
+                         "number of frames (simulation) or first N (data)", min_frames=2, lidar_default=True)
     parser.add_argument("--methods", nargs="+", default=["all"],
                         help=f"'all', registered names ({', '.join(ESTIMATORS)}) or package.module:Class[?key=value]")
     parser.add_argument("--no-scd", action="store_true", help="skip the lidar Chamfer distance")
-    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--out", required=True, help="output folder for the tables")
 
 
 def run(args) -> int:
-    frames = load_frames(args)
+    source = resolve_source(args, lidar_default=True)
+    refuse_dataset(args.out)
+    if source.data is not None:
+        check_separate(args.out, source.data)
+    methods, notes = choose_estimators(args.methods, source)
+    for line in notes:
+        note(args, line)
+    scd = not args.no_scd and source.lidar
+    frames = load_frames(args, source, lidar=scd or needs_lidar(methods))
     if len(frames) < 2:
-        print("radsim score-ego: need at least two frames", file=sys.stderr)
-        return 2
-    try:
-        methods, notes = select_estimators(frames, args.methods)
-        for note in notes:
-            print(f"radsim score-ego: {note}", file=sys.stderr)
-        summary, per_frame, _ = score_methods(frames, methods, chamfer=not args.no_scd)
-    except ValueError as e:
-        print(f"radsim score-ego: {e}", file=sys.stderr)
-        return 2
-    title = f"Ego-motion scores: {describe_source(args)}, {len(frames)} frames"
+        raise OptionError(f"--data {args.data} has {len(frames)} frame: scoring ego-motion needs at least two")
+    with progress(desc="score", unit="frame", quiet=args.quiet) as bar:
+        summary, per_frame, _ = score_methods(frames, methods, chamfer=scd, progress=report_to(bar))
+    title = f"Ego-motion scores: {source.describe(args)}, {len(frames)} frames"
     print(write_ego_results(args.out, summary, per_frame, title))
+    out = Path(args.out)
+    print(f"wrote {out / 'ego_results.csv'}, {out / 'ego_frames.csv'} and {out / 'ego_results.md'}")
     return 0

@@ -79,7 +79,7 @@ def run_method(method, frames, **options) -> tuple[list[EgoEstimate], float]:
     return out, 1e3 * (time.perf_counter() - t0) / max(len(frames), 1)
 
 
-def score_ego(frames, methods="all", chamfer: bool = True, options: dict | None = None):
+def score_ego(frames, methods="all", chamfer: bool = True, options: dict | None = None, progress=None):
     """Score methods on one sequence of Frames. Returns (summary rows, per-frame rows, estimates).
 
     ``methods``: ``"all"`` (every registered estimator the frames can feed) or a list of names,
@@ -87,6 +87,7 @@ def score_ego(frames, methods="all", chamfer: bool = True, options: dict | None 
     last. :func:`select_estimators` makes the choice (and returns the lines saying what ``"all"``
     left out).
     ``options``: ``{name: keyword options}``. ``estimates``: ``{name: list of EgoEstimate}``.
+    ``progress``: optional callable ``(done, total, label)``, called per method and frame.
     """
     frames = list(frames)
     chosen, _ = select_estimators(frames, methods, options)
@@ -97,8 +98,11 @@ def score_ego(frames, methods="all", chamfer: bool = True, options: dict | None 
     has_lidar = all(f.observation.lidar is not None for f in frames)
     cd = LidarChamfer(frames) if (chamfer and has_lidar) else None
     summary, per_frame, estimates = [], [], {}
+    done, total = 0, len(chosen) * len(frames)
     for method in chosen:
         name = method_name(method)
+        if progress is not None:
+            progress(done, total, f"{name}: estimating")
         ests, ms = run_method(method, frames)
         estimates[name] = ests
         t_err, r_err, scds = [], [], []
@@ -118,6 +122,9 @@ def score_ego(frames, methods="all", chamfer: bool = True, options: dict | None 
                     scds.append(s)
                     row["scd_m"] = s
             per_frame.append(row)
+            done += 1
+            if progress is not None:
+                progress(done, total, f"{name}: scoring")
         n_est = sum(e.ok for e in ests)
         summary.append({
             "method": name, "frames": len(frames), "estimated": n_est,

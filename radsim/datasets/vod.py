@@ -10,7 +10,8 @@ Layout read (see ``docs/datasets.md``)::
     ROOT/ground_truth/NNNNN.npz, ROOT/radsim.json               (simulated data only)
 
 The frame list is the chosen radar folder's ``.bin`` files; every other file a frame needs must
-exist (checked up front, with the first missing names in the error).
+exist (checked up front, with the first missing names in the error). A file's content is checked
+when it is read; :meth:`VodDataset.check_sizes` checks every point cloud's size at once.
 
 Conventions of the frames it yields:
 
@@ -50,6 +51,19 @@ _RADAR_FOLDER = re.compile(r"^radar(_[1-9]\d*frames)?$")
 SPLITS = ("train", "val", "test")
 FRAME_PERIOD = 0.1  # s, VoD's 10 Hz frame rate (the lidar)
 _ID = re.compile(r"^\d{5,}$")
+
+
+def check_bin_sizes(folder, frame_ids, columns: int) -> None:
+    """VodFormatError naming the first ``NNNNN.bin`` in ``folder`` whose size is not a whole number
+    of ``columns``-wide float32 rows: a truncated file is named up front (a stat per file), not
+    after a long run."""
+    row = 4 * columns
+    for fid in frame_ids:
+        path = Path(folder) / f"{fid}.bin"
+        size = path.stat().st_size
+        if size % row:
+            raise VodFormatError(path, f"truncated or wrong width: {size} bytes is not a whole number of "
+                                       f"{columns}-column float32 rows ({row} bytes each)")
 
 
 @dataclass
@@ -100,9 +114,13 @@ class VodDataset:
         self._dirs = {"radar": self.root / radar / "training" / "velodyne", "radar_calib": rad / "calib",
                       "lidar_calib": lid / "calib", "pose": lid / "pose", "label": lid / "label_2",
                       "lidar": lid / "velodyne", "truth": self.root / "ground_truth"}
+        if not self.root.is_dir():
+            raise VodFormatError(self.root, "not a folder" if self.root.exists() else "no such folder")
         ids = sorted(_ids_in(self._dirs["radar"], ".bin"), key=int)
         if not ids:
-            raise VodFormatError(self._dirs["radar"], "no NNNNN.bin radar files (is root a VoD tree?)")
+            holds = sorted(p.name for p in self.root.iterdir() if not p.name.startswith("."))[:6]
+            raise VodFormatError(self._dirs["radar"], f"no NNNNN.bin radar files: {self.root} is not a VoD tree "
+                                 f"(it holds {', '.join(holds) if holds else 'nothing'})")
         if split is not None:
             ids = self._restrict_to_split(ids, split)
         self.frame_ids: list[str] = ids
@@ -138,6 +156,13 @@ class VodDataset:
             absent = sorted(set(self.frame_ids) - _ids_in(folder, suffix), key=int)
             if absent:
                 raise VodFormatError(folder, f"missing files for {len(absent)} frames, e.g. {absent[0]}{suffix}")
+
+    def check_sizes(self) -> None:
+        """Check every point cloud's size (a stat per file) and name the first truncated one:
+        what a command runs before a long job, so that it does not fail at frame 5000."""
+        check_bin_sizes(self._dirs["radar"], self.frame_ids, vf.RADAR_WIDTH)
+        if self.lidar:
+            check_bin_sizes(self._dirs["lidar"], self.frame_ids, vf.LIDAR_WIDTH)
 
     def _read_meta(self) -> dict | None:
         path = self.root / "radsim.json"
@@ -210,6 +235,10 @@ class VodDataset:
     def has_labels(self, i: int) -> bool:
         """Whether frame ``i`` has a label file (VoD's test frames do not)."""
         return self.frame_ids[i] in self._labelled
+
+    def has_truth(self, i: int) -> bool:
+        """Whether frame ``i`` has exact truth (``ground_truth/NNNNN.npz``: simulated data only)."""
+        return self.frame_ids[i] in self._with_truth
 
     def _path(self, key: str, fid: str) -> Path:
         suffix = {"pose": ".json", "truth": ".npz", "radar": ".bin", "lidar": ".bin"}.get(key, ".txt")
