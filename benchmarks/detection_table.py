@@ -58,7 +58,7 @@ def run_one(root, radar, cfg, epochs, seed, work: Path, train_split, eval_split,
         return reevaluate(root, radar, cfg, work, eval_split, res) if again else res
     t0 = time.time()
     ds_train = DetectionDataset(root, cfg, radar=radar, split=train_split)
-    hist = train(ds_train, cfg, epochs, work, seed=seed, progress=True)
+    hist = train(ds_train, cfg, epochs, work, seed=seed, progress=True, resume=True)  # an interrupted run continues
     t_train = time.time() - t0
     det = Detector.load(work / "last.pt")
     ds_eval = DetectionDataset(root, cfg, radar=radar, split=eval_split)

@@ -1,7 +1,7 @@
 """Detection samples from a VoD-layout tree, augmentation and batching.
 
 A tree as VoD (``lidar/training/label_2``, ``radar/training/{calib,velodyne}``, optional
-``lidar/training/calib``, ``radar_5frames/training/velodyne``, ``lidar/ImageSets/*.txt``) or an
+``lidar/training/calib``, ``radar_5frames/training/velodyne``, ``{lidar,radar}/ImageSets/*.txt``) or an
 accumulated tree written by ``radsim accumulate``. Labels are converted to radar-frame boxes
 ``[x, y, z, l, w, h, yaw]`` (:func:`radsim.datasets.vod_files.kitti_to_labels`); only the
 detector's classes are kept, and only boxes whose centre lies in the point range.
@@ -13,11 +13,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radsim.datasets.vod_files import IMAGE_SIZE, RADAR_WIDTH, kitti_to_labels, read_bin, read_calib, read_labels
+from radsim.datasets.vod import check_bin_sizes
+from radsim.datasets.vod_files import (IMAGE_SIZE, RADAR_WIDTH, VodFormatError, kitti_to_labels, read_bin, read_calib,
+                                       read_labels, read_text)
 from radsim.geometry import apply_T
 
 from .config import DetectorConfig
 from .pillars import voxelize
+
+
+ALL = "all"  #: the split name meaning every frame
 
 
 def radar_dir(root: Path, radar: str) -> Path:
@@ -28,8 +33,26 @@ def radar_dir(root: Path, radar: str) -> Path:
                  Path(radar) / "velodyne", Path(radar)):
         if cand.is_dir() and any(cand.glob("*.bin")):
             return cand
-    raise FileNotFoundError(f"no radar .bin files for {radar!r} (tried {root / radar}/training/velodyne "
-                            f"and {radar} as a folder)")
+    raise ValueError(f"radar {radar!r}: no .bin files in {root / radar}/training/velodyne, nor in {radar} as a "
+                     "folder")
+
+
+def split_file(root, split: str, sensors=("lidar", "radar")) -> Path | None:
+    """The file listing ``split``'s frame ids: ``split`` itself when it is a file, else
+    ``root/SENSOR/ImageSets/{split}.txt`` for the first sensor folder that has one (VoD keeps
+    ``ImageSets/`` in every sensor folder); None when there is none."""
+    if Path(split).is_file():
+        return Path(split)
+    return next((p for p in (Path(root) / d / "ImageSets" / f"{split}.txt" for d in sensors) if p.is_file()), None)
+
+
+def read_split(path) -> list[str]:
+    """The 5-digit frame ids of an ImageSets file (one a line), in file order, each once."""
+    ids = [ln.strip() for ln in read_text(path).splitlines() if ln.strip()]
+    bad = [i for i in ids if not (len(i) >= 5 and i.isdigit())]
+    if bad:
+        raise VodFormatError(path, f"not a 5-digit frame id: {bad[0]!r}")
+    return list(dict.fromkeys(ids))
 
 
 def fov_mask(points: np.ndarray, T_camera_radar: np.ndarray, P2: np.ndarray, image_size=IMAGE_SIZE) -> np.ndarray:
@@ -47,8 +70,12 @@ class DetectionDataset:
     """Frames of a VoD-layout tree as detector samples (``__len__`` / ``__getitem__``).
 
     ``radar``: flavour name or folder (see :func:`radar_dir`); ``split``: an ImageSets name
-    (``train``, ``val``, ...) or a text file of 5-digit ids; default: every frame that has a
-    radar file (and, with ``require_labels``, a label file).
+    (``train``, ``val``, ...; :func:`split_file`) or a text file of 5-digit ids. Every frame a
+    split lists must have a radar file (and, with ``require_labels``, a label file): a split is
+    never silently shrunk. ``split=None`` or ``"all"``: every frame that has a radar file (with
+    ``require_labels``, those that also have a label file: VoD's test frames have none).
+    ``split_source`` says where the frame list came from. Radar files are checked for their
+    size up front.
     """
 
     def __init__(self, root, cfg: DetectorConfig, radar: str = "radar", split: str | None = None,
@@ -59,18 +86,34 @@ class DetectionDataset:
         self.calib_dir = self.root / "radar" / "training" / "calib"
         self.lidar_calib_dir = self.root / "lidar" / "training" / "calib"
         self.label_dir = self.root / "lidar" / "training" / "label_2"
-        ids = sorted(p.stem for p in self.velodyne.glob("*.bin"))
-        if require_labels:
-            ids = [i for i in ids if (self.label_dir / f"{i}.txt").is_file()]
-        if split is not None:
-            path = Path(split)
-            if not path.is_file():
-                path = next((p for p in (self.root / d / "ImageSets" / f"{split}.txt" for d in ("lidar", "radar"))
-                             if p.is_file()), None)
-                if path is None:
-                    raise FileNotFoundError(f"split {split!r}: no ImageSets/{split}.txt under {self.root}")
-            wanted = {ln.strip() for ln in path.read_text().split("\n") if ln.strip()}
-            ids = [i for i in ids if i in wanted]
+        have = sorted(p.stem for p in self.velodyne.glob("*.bin"))
+        labelled = {p.stem for p in self.label_dir.glob("*.txt")} if self.label_dir.is_dir() else set()
+        if split is None or split == ALL:
+            ids = [i for i in have if i in labelled] if require_labels else have
+            self.split_source = f"every {'labelled ' if require_labels else ''}frame"
+        else:
+            path = split_file(self.root, split)
+            if path is None:
+                raise ValueError(f"split {split!r}: no ImageSets/{split}.txt under {self.root / 'lidar'} or "
+                                 f"{self.root / 'radar'}, and no such id file")
+            ids = read_split(path)
+            lacking = [i for i in ids if i not in set(have)]
+            if lacking:
+                raise VodFormatError(path, f"{len(lacking)} of {len(ids)} listed frames have no radar file in "
+                                           f"{self.velodyne} (first {lacking[0]}.bin)")
+            if require_labels:
+                lacking = [i for i in ids if i not in labelled]
+                if lacking:
+                    raise VodFormatError(path, f"{len(lacking)} of {len(ids)} listed frames have no label file in "
+                                               f"{self.label_dir} (first {lacking[0]}.txt)")
+            ids = sorted(ids)
+            self.split_source = f"split {split} ({path})"
+        if ids and not self.calib_dir.is_dir():
+            raise VodFormatError(self.calib_dir, "missing folder (the radar calibration)")
+        no_calib = [i for i in ids if not (self.calib_dir / f"{i}.txt").is_file()]
+        if no_calib:
+            raise VodFormatError(self.calib_dir, f"missing files for {len(no_calib)} frames, e.g. {no_calib[0]}.txt")
+        check_bin_sizes(self.velodyne, ids, RADAR_WIDTH)
         self.frame_ids = ids
 
     def __len__(self) -> int:

@@ -34,30 +34,35 @@ def frame_ids(folder) -> list[str]:
     return sorted(p.stem for p in Path(folder).iterdir() if _FRAME.match(p.name))
 
 
-def load_pairs(gt_dir, pred_dir, missing: str = "skip") -> tuple[list[EvalBoxes], list[EvalBoxes], dict]:
+def load_pairs(gt_dir, pred_dir, missing: str = "skip", frames=None) -> tuple[list[EvalBoxes], list[EvalBoxes], dict]:
     """GT and prediction boxes for evaluation, frame by frame.
 
     ``missing="skip"`` (the devkit): only frames with a prediction file are evaluated, so GT of a
     frame without one is silently left out. ``missing="empty"``: every GT frame is evaluated and a
     missing prediction file counts as no detections (its GT become misses). A prediction file
-    without a GT file is an error either way (the devkit crashes on it). Returns the two lists
-    and ``{"frames", "gt_frames_without_predictions"}``.
+    without a GT file is an error either way (the devkit crashes on it), naming the file.
+    ``frames``: the frame ids to consider (a split; None: all); prediction files of other frames
+    are left out and counted. Returns the two lists and ``{"frames",
+    "gt_frames_without_predictions", "outside_split"}``.
     """
+    if missing not in ("skip", "empty"):
+        raise ValueError(f"missing must be 'skip' or 'empty', not {missing!r}")
     gt_ids, pred_ids = frame_ids(gt_dir), frame_ids(pred_dir)
     orphan = sorted(set(pred_ids) - set(gt_ids))
     if orphan:
-        raise FileNotFoundError(f"{len(orphan)} prediction files have no ground truth in {gt_dir} "
-                                f"(first: {orphan[0]}.txt)")
+        raise ValueError(f"{Path(pred_dir) / (orphan[0] + '.txt')} has no ground truth in {gt_dir}"
+                         + (f" (nor have {len(orphan) - 1} more)" if len(orphan) > 1 else "")
+                         + ": a stale prediction file? radsim detect writes a fresh folder")
+    outside = 0
+    if frames is not None:
+        wanted = set(frames)
+        outside = sum(i not in wanted for i in pred_ids)
+        gt_ids, pred_ids = [i for i in gt_ids if i in wanted], [i for i in pred_ids if i in wanted]
     no_pred = sorted(set(gt_ids) - set(pred_ids))
-    if missing == "skip":
-        ids = pred_ids
-    elif missing == "empty":
-        ids = gt_ids
-    else:
-        raise ValueError(f"missing must be 'skip' or 'empty', not {missing!r}")
+    ids = pred_ids if missing == "skip" else gt_ids
     gt, dt = [], []
     for i in ids:
         gt.append(EvalBoxes.from_kitti(read_labels(Path(gt_dir) / f"{i}.txt")))
         p = Path(pred_dir) / f"{i}.txt"
         dt.append(EvalBoxes.from_kitti(read_labels(p) if p.is_file() else KittiLabels.empty()))
-    return gt, dt, {"frames": ids, "gt_frames_without_predictions": no_pred}
+    return gt, dt, {"frames": ids, "gt_frames_without_predictions": no_pred, "outside_split": outside}

@@ -6,10 +6,19 @@ so resuming after epoch ``e`` continues exactly as an uninterrupted run would.
 
 Checkpoints (``RUN/last.pt`` after every epoch, ``RUN/epoch_NNN.pt`` every ``save_every``)
 hold only tensors and plain Python values and load with ``torch.load(path, weights_only=True)``:
-``{"model", "optimizer", "scheduler", "epoch", "config", "seed", "total_steps", "history"}``.
+``{"model", "optimizer", "scheduler", "epoch", "config", "seed", "total_steps", "history", "data"}``
+(``data``: the frames trained on, so that a resume on other data is refused). Every file is
+written atomically, so an interrupted run leaves the last finished epoch's checkpoint.
+
+The run folder: :func:`train` writes into a new or empty folder, continues the run in it with
+``resume=True`` (same data, config, epochs and seed) or starts it over with ``force=True``
+(deleting its ``last.pt``, ``history.json`` and ``epoch_NNN.pt``); a folder that holds no
+training run is refused.
 """
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import math
 import time
@@ -18,6 +27,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from tqdm import tqdm
+
+from radsim.config import ConfigError
+from radsim.datasets.vod_files import atomic_write
+from radsim.errors import OutputError
 
 from .config import DetectorConfig
 from .data import augment, collate
@@ -57,11 +70,95 @@ class Detector:
 
     @classmethod
     def load(cls, path) -> "Detector":
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-        det = cls(DetectorConfig.from_dict(ck["config"]))
-        det.model.load_state_dict(ck["model"])
+        """The detector of a checkpoint :func:`train` wrote; ValueError naming the file otherwise."""
+        ck = load_checkpoint(path)
+        det = cls(ck["_config"])
+        try:
+            det.model.load_state_dict(ck["model"])
+        except RuntimeError as e:
+            raise ValueError(f"{path}: its weights do not fit the {det.cfg.name} model it names "
+                             f"({_first_line(e)})") from e
         det.model.eval()
         return det
+
+
+def _first_line(e: BaseException, limit: int = 100) -> str:
+    text = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def load_checkpoint(path) -> dict:
+    """A checkpoint of :func:`train` (``torch.load(weights_only=True)``, never unpickling code),
+    its config parsed into ``ck["_config"]``; ValueError ``PATH is not a radsim detector checkpoint
+    (why)`` for anything else (a JSON file, a truncated file, another program's weights)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(2, "no such file" if not path.exists() else "is a folder, expected a file", str(path))
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError, EOFError, ... on non-checkpoints
+        raise ValueError(f"{path} is not a radsim detector checkpoint (torch.load: {type(e).__name__}: "
+                         f"{_first_line(e)})") from e
+    missing = [k for k in ("model", "config", "epoch") if not isinstance(ck, dict) or k not in ck]
+    if missing:
+        raise ValueError(f"{path} is not a radsim detector checkpoint (no {', '.join(repr(k) for k in missing)} "
+                         "entry; radsim train-detector writes RUN/last.pt)")
+    try:
+        ck["_config"] = DetectorConfig.from_dict(ck["config"])
+    except (ConfigError, TypeError) as e:
+        raise ValueError(f"{path}: the checkpoint's config is not a detector config ({e})") from e
+    return ck
+
+
+RUN_FILES = ("last.pt", "history.json")  # a folder holding either is a training run
+
+
+def _run_files(out_dir: Path) -> list[Path]:
+    return [out_dir / n for n in RUN_FILES if (out_dir / n).exists()] + sorted(out_dir.glob("epoch_[0-9][0-9][0-9]*.pt"))
+
+
+def check_run_folder(out_dir, resume: bool = False, force: bool = False) -> str:
+    """What :func:`train` may do with ``out_dir``: ``"new"``, ``"resume"`` or ``"restart"``.
+
+    OutputError for a file, a non-empty folder without a training run (whatever the flags), and
+    a training run without ``resume`` or ``force``.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir} is a file, expected a run folder")
+    entries = sorted(out_dir.iterdir()) if out_dir.is_dir() else []
+    if not entries:
+        return "new"
+    if not any((out_dir / n).exists() for n in RUN_FILES):
+        raise OutputError(f"{out_dir} is not empty and holds no training run (it has {entries[0].name}); it is "
+                          "never written into: choose a new or empty folder")
+    if resume:
+        return "resume" if (out_dir / "last.pt").is_file() else "new"
+    if force:
+        return "restart"
+    last = out_dir / "last.pt"
+    where = ""
+    if last.is_file():
+        try:
+            ck = load_checkpoint(last)
+            where = f" (epoch {ck['epoch'] + 1} done)"
+        except ValueError:
+            where = " (its last.pt does not load)"
+    raise OutputError(f"{out_dir} holds a training run{where}: --resume continues it, --force starts over "
+                      "(deleting its checkpoints)")
+
+
+def dataset_identity(dataset) -> dict:
+    """What a checkpoint records of the data it was trained on (frames, their ids, the radar folder)."""
+    ids = list(getattr(dataset, "frame_ids", []))
+    return {"frames": len(dataset), "frame_ids_sha1": hashlib.sha1(" ".join(ids).encode()).hexdigest()[:16],
+            "velodyne": str(getattr(dataset, "velodyne", "")), "split": getattr(dataset, "split_source", None)}
+
+
+def _save(obj, path: Path) -> None:
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write(path, buf.getvalue())
 
 
 def _optimiser(model: torch.nn.Module, cfg: DetectorConfig, total_steps: int):
@@ -73,15 +170,22 @@ def _optimiser(model: torch.nn.Module, cfg: DetectorConfig, total_steps: int):
 
 
 def train(dataset, cfg: DetectorConfig, epochs: int, out_dir, seed: int = 0, resume: bool = False,
-          save_every: int = 0, progress: bool = True, max_steps: int | None = None) -> dict:
+          save_every: int = 0, progress: bool = True, max_steps: int | None = None, force: bool = False) -> dict:
     """Train on ``dataset`` (a :class:`.data.DetectionDataset`-like sequence of samples).
 
     Writes ``out_dir/last.pt`` after every epoch (and ``epoch_NNN.pt`` every ``save_every``
-    epochs) and ``out_dir/history.json`` (mean losses per epoch). With ``resume`` it continues
-    from ``out_dir/last.pt``. ``max_steps`` stops early (benchmarks). Returns the history.
+    epochs) and ``out_dir/history.json`` (mean losses per epoch). ``resume``: continue the run in
+    ``out_dir`` (the same data, config, epochs and seed; a new folder simply starts);
+    ``force``: start over in a folder that holds a run (module docstring). ``progress``: a bar
+    on stderr when it is a terminal. ``max_steps`` stops early (benchmarks). Returns
+    ``{"history", "checkpoint", "start_epoch"}``.
     """
+    if isinstance(epochs, bool) or int(epochs) != epochs or epochs < 1:
+        raise ValueError(f"epochs must be an integer >= 1, got {epochs!r}")
+    if len(dataset) == 0:
+        raise ValueError("no frames to train on")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    mode = check_run_folder(out_dir, resume, force)
     torch.manual_seed(seed)
     det = Detector(cfg)
     steps_per_epoch = math.ceil(len(dataset) / cfg.batch_size)
@@ -89,18 +193,31 @@ def train(dataset, cfg: DetectorConfig, epochs: int, out_dir, seed: int = 0, res
     opt, sched = _optimiser(det.model, cfg, total_steps)
     start_epoch, history = 0, []
     last = out_dir / "last.pt"
-    if resume and last.is_file():
-        ck = torch.load(last, map_location="cpu", weights_only=True)
+    data = dataset_identity(dataset)
+    if mode == "resume":
+        ck = load_checkpoint(last)
         if ck["total_steps"] != total_steps or ck["seed"] != seed:
             raise ValueError(f"{last}: trained for {ck['total_steps']} steps with seed {ck['seed']}; "
                              f"resume needs the same --epochs, data and --seed")
-        det = Detector(DetectorConfig.from_dict(ck["config"]))
+        if ck["config"] != cfg.to_dict():
+            changed = sorted(k for k, v in cfg.to_dict().items() if ck["config"].get(k) != v)
+            raise ValueError(f"{last}: trained with another config ({', '.join(changed)} differ); resume needs the "
+                             "same --config, --batch-size and --lr")
+        old = ck.get("data")
+        if old is not None and (old["frames"], old["frame_ids_sha1"]) != (data["frames"], data["frame_ids_sha1"]):
+            raise ValueError(f"{last}: trained on other frames ({old['frames']} of {old['split']}, now "
+                             f"{data['frames']} of {data['split']}); resume needs the same --data, --radar and --split")
+        det = Detector(ck["_config"])
         cfg = det.cfg
         opt, sched = _optimiser(det.model, cfg, total_steps)
         det.model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         start_epoch, history = ck["epoch"] + 1, list(ck["history"])
+    elif mode == "restart":
+        for p in _run_files(out_dir):
+            p.unlink()
+    out_dir.mkdir(parents=True, exist_ok=True)
     step = start_epoch * steps_per_epoch
     for epoch in range(start_epoch, epochs):
         torch.manual_seed(seed * 100_003 + epoch)
@@ -110,7 +227,8 @@ def train(dataset, cfg: DetectorConfig, epochs: int, out_dir, seed: int = 0, res
         sums = {"loss": 0.0, "cls": 0.0, "loc": 0.0, "dir": 0.0}
         n = 0
         t0 = time.perf_counter()
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{epochs}", disable=not progress, leave=False)
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{epochs}", disable=None if progress else True,
+                   leave=False)
         for b in bar:
             idx = order[b * cfg.batch_size:(b + 1) * cfg.batch_size]
             samples = [augment(dataset[int(i)], cfg, rng) for i in idx]
@@ -132,15 +250,15 @@ def train(dataset, cfg: DetectorConfig, epochs: int, out_dir, seed: int = 0, res
                         "seconds": time.perf_counter() - t0, "steps": n})
         ck = {"model": det.model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
               "epoch": epoch, "config": cfg.to_dict(), "seed": seed, "total_steps": total_steps,
-              "history": history}
-        torch.save(ck, last)
+              "history": history, "data": data}
+        _save(ck, last)
         if save_every and (epoch + 1) % save_every == 0:
-            torch.save(ck, out_dir / f"epoch_{epoch + 1:03d}.pt")
-        (out_dir / "history.json").write_text(json.dumps(history, indent=1))
-        if progress:
+            _save(ck, out_dir / f"epoch_{epoch + 1:03d}.pt")
+        atomic_write(out_dir / "history.json", json.dumps(history, indent=1))
+        if progress and not bar.disable:
             h = history[-1]
             tqdm.write(f"epoch {epoch + 1}/{epochs}: loss {h['loss']:.4f} (cls {h['cls']:.4f}, "
                        f"loc {h['loc']:.4f}, dir {h['dir']:.4f}), {h['seconds']:.1f} s")
         if max_steps is not None and step >= max_steps:
             break
-    return {"history": history, "checkpoint": str(last)}
+    return {"history": history, "checkpoint": str(last), "start_epoch": start_epoch}
