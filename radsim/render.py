@@ -1,10 +1,15 @@
-"""Bird's-eye-view (BEV) images of radar scans, lidar sweeps, label boxes and the ego: numpy only.
+"""Bird's-eye views (BEV) of radar scans, lidar sweeps, label boxes and the ego.
 
 ::
 
-    from radsim.render import bev_image
+    from radsim.render import bev_image, plot_bev
     img = bev_image(frame.radar[:, :3], frame.radar[:, 4], lidar_xyz=lidar_in_radar,
-                    boxes=frame.labels, ego=ego_footprint_box(rig))   # (H, W, 3) uint8
+                    boxes=frame.labels, ego=ego_footprint_box(rig))   # (H, W, 3) uint8, numpy only
+    dots = plot_bev(ax, cloud[:, :3], cloud[:, 5], boxes=labels, ego=footprint)  # a matplotlib axes, for reports
+
+:func:`bev_image` is a raster for the Gymnasium environment (fast, no matplotlib);
+:func:`plot_bev` draws the same view on a matplotlib axes with metric axes, a scale bar and the
+class colours, for a report a reader studies (its return value feeds a colour bar).
 
 Everything is drawn in one frame that the caller chooses (the radar frame in the environment and
 the accumulation report): x forward is up in the image, y left is left in the image, so the image
@@ -185,6 +190,60 @@ def bev_image(radar_xyz=None, v_r=None, lidar_xyz=None, boxes=None, ego=True, *,
     return cv.img
 
 
+def plot_bev(ax, xyz, values=None, boxes=None, ego=None, *, extent=DEFAULT_EXTENT, v_max: float = 8.0,
+             cmap: str = "coolwarm", point_size: float = 4.0, scale_m: float = 10.0):
+    """Draw one bird's-eye view on the matplotlib axes ``ax``; returns the points' artist (for a colour bar).
+
+    The same view as :func:`bev_image`: x forward runs up, y left runs left, metres on both axes,
+    equal scale. ``values`` colour the points on ``cmap`` from ``-v_max`` to ``+v_max`` (e.g.
+    ``v_r_compensated``: static points ~0, movers at either end); boxes are outlined in their
+    class colour with a heading tick; ``ego`` is ``[x, y, length, width, yaw]``
+    (:func:`ego_footprint_box`); a ``scale_m`` bar sits in the lower right corner.
+    """
+    from matplotlib.patches import Polygon
+
+    x_min, x_max, y_min, y_max = (float(e) for e in extent)
+    ax.set_facecolor("#1c1c24")
+    xyz = np.asarray(xyz, dtype=np.float64)
+    xyz = xyz.reshape(-1, xyz.shape[-1]) if xyz.size else np.zeros((0, 3))
+    if ego is not None:
+        e = np.asarray(ego, dtype=np.float64).reshape(-1)
+        foot = box_corners_xy(e[:2], e[2], e[3], e[4])[0]
+        ax.add_patch(Polygon(foot[:, ::-1], closed=True, facecolor="#5a5a66", edgecolor="white", lw=0.8, zorder=2))
+    arr, classes = _as_boxes(boxes, None)
+    if len(arr):
+        corners = box_corners_xy(arr[:, :2], arr[:, 3], arr[:, 4], arr[:, 6])
+        for k in range(len(arr)):
+            color = np.asarray(CLASS_COLORS.get(str(classes[k]), OTHER_BOX_COLOR)) / 255.0
+            ax.add_patch(Polygon(corners[k][:, ::-1], closed=True, fill=False, edgecolor=color, lw=1.2, zorder=3))
+            front = 0.5 * (corners[k, 0] + corners[k, 3])
+            ax.plot([arr[k, 1], front[1]], [arr[k, 0], front[0]], color=color, lw=1.0, zorder=3)
+    c = None if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
+    dots = ax.scatter(xyz[:, 1], xyz[:, 0], c=c if c is not None else "#c8c8c8", s=point_size, cmap=cmap,
+                      vmin=-v_max, vmax=v_max, linewidths=0, zorder=4)
+    ax.set_xlim(y_max, y_min)  # y left is left: the axis runs right to left
+    ax.set_ylim(x_min, x_max)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y (m, left +)")
+    ax.set_ylabel("x (m, forward)")
+    x0, y0 = x_min + 0.05 * (x_max - x_min), y_min + 0.05 * (y_max - y_min)
+    ax.plot([y0 + scale_m, y0], [x0, x0], color="white", lw=2.5, zorder=5)
+    ax.text(y0 + scale_m / 2, x0 + 0.015 * (x_max - x_min), f"{scale_m:g} m", color="white", ha="center",
+            va="bottom", fontsize=8, zorder=5)
+    return dots
+
+
+def class_legend_handles():
+    """Legend handles of the box colours (Car, Pedestrian, Cyclist, other) and the ego, for :func:`plot_bev`."""
+    from matplotlib.patches import Patch
+
+    handles = [Patch(facecolor="none", edgecolor=np.asarray(c) / 255.0, lw=1.5, label=name)
+               for name, c in CLASS_COLORS.items()]
+    handles.append(Patch(facecolor="none", edgecolor=np.asarray(OTHER_BOX_COLOR) / 255.0, lw=1.5, label="other class"))
+    handles.append(Patch(facecolor="#5a5a66", edgecolor="white", lw=0.8, label="ego car"))
+    return handles
+
+
 def ego_footprint_box(T_sensor_ego: np.ndarray, length: float = 4.5, width: float = 1.8,
                       front_overhang: float = 0.9, wheelbase: float = 2.7) -> np.ndarray:
     """``[x, y, length, width, yaw]`` of the ego car's footprint in a sensor frame, for ``bev_image(ego=)``.
@@ -199,4 +258,5 @@ def ego_footprint_box(T_sensor_ego: np.ndarray, length: float = 4.5, width: floa
     return np.array([c[0], c[1], length, width, yaw])
 
 
-__all__ = ["bev_image", "box_corners_xy", "ego_footprint_box", "velocity_colors", "DEFAULT_EXTENT", "DEFAULT_SIZE"]
+__all__ = ["bev_image", "box_corners_xy", "class_legend_handles", "ego_footprint_box", "plot_bev", "velocity_colors",
+           "DEFAULT_EXTENT", "DEFAULT_SIZE"]

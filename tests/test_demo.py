@@ -6,10 +6,10 @@ from radsim.cli import main
 
 def test_demo_writes_a_report_with_every_method(tmp_path):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--frames", "8", "--scans", "3", "--no-progress"]) == 0
+    assert main(["demo", "--out", str(out), "--frames", "8", "--scans", "3", "--quiet"]) == 0
     report = (out / "report.md").read_text()
     assert "## Ego-motion" in report and "accumulation" in report
-    for name in ("translation.png", "bev_5scans.png", "ego_results.csv", "accumulation_results.csv"):
+    for name in ("translation.png", "bev_3scans.png", "ego_results.csv", "accumulation_results.csv"):
         assert (out / name).stat().st_size > 0
     ego = {r["method"]: r for r in csv.DictReader(open(out / "ego_results.csv"))}
     assert {"em-p", "em-g-lidar", "em-vrr", "em-so", "em-oracle", "no-correction"} <= set(ego)
@@ -43,7 +43,7 @@ class HalfDoppler:
 
 def test_demo_takes_named_and_module_class_methods(tmp_path):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--frames", "6", "--scans", "3", "--no-progress",
+    assert main(["demo", "--out", str(out), "--frames", "6", "--scans", "3", "--quiet",
                  "--ego", "em-p", f"{__name__}:HalfDoppler", "--dyn", "none", "dyn-gt?margin=0.3"]) == 0
     ego = [r["method"] for r in csv.DictReader(open(out / "ego_results.csv"))]
     assert ego == ["em-p", "em-half", "no-correction"]
