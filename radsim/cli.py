@@ -85,7 +85,8 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
 def _description(name: str, module) -> str:
     """The command's one-line help, then its module docstring without the first line and reST marks."""
     doc = textwrap.dedent("\n".join((module.__doc__ or "").splitlines()[1:])).strip()
-    doc = re.sub(r"``([^`]+)``", r"\1", doc).replace("::\n", ":\n")
+    doc = re.sub(r"``([^`]+)``", r"\1", doc)
+    doc = re.sub(r"^::\n+", "", doc).replace("::\n", ":\n")  # reST literal-block marks
     return COMMANDS[name][1] + ("\n\n" + doc if doc else "")
 
 

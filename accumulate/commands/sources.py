@@ -42,7 +42,8 @@ def add_source_arguments(parser, data_help: str, frames_help: str, min_frames: i
     lidar.add_argument("--lidar", action="store_true", default=None,
                        help=f"also simulate the 64-beam lidar (em-g-lidar, em-mg-lidar, sCD); a tree's lidar is "
                             f"read when it has one; a simulation's is {sim} (it is ~6x slower)")
-    lidar.add_argument("--no-lidar", dest="lidar", action="store_false", help="neither read nor simulate lidar")
+    lidar.add_argument("--no-lidar", dest="lidar", action="store_false", default=None,
+                       help="neither read nor simulate lidar")
 
 
 @dataclass

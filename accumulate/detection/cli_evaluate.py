@@ -49,8 +49,8 @@ def _split_frames(args, gt: Path) -> tuple[list[str] | None, str]:
         if args.split is not None:
             raise OptionError(f"--split {name}: no such id file and no ImageSets/{name}.txt under {root / 'lidar'} "
                               f"or {root / 'radar'}")
-        note(args, f"no ImageSets/val.txt beside --gt (under {root}): scoring every frame (--split all says so, "
-                   "--split NAME|FILE chooses)")
+        note(args, f"no ImageSets/val.txt beside --gt (under {root}): scoring every frame (--split all to say "
+                   "so, --split NAME|FILE to choose)")
         return None, "every frame"
     return read_split(path), f"split {name} ({path})"
 
@@ -73,5 +73,5 @@ def run(args) -> int:
         print(f"note: {len(info['gt_frames_without_predictions'])} GT frames of {which} have no prediction file: {how}")
     path = Path(args.json) if args.json else pred_dir.resolve().parent / f"eval_{args.protocol}.json"
     atomic_write(path, json.dumps(without_curves(res), indent=1))
-    print(f"wrote {path} ({len(gt)} frames of {which})")
+    print(f"wrote {path} ({len(gt)} frames; {which})")
     return 0

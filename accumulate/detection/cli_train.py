@@ -20,7 +20,7 @@ from radsim.cli import above, at_least, existing_folder, note
 
 from .config import DetectorConfig
 from .data import ALL, DetectionDataset, split_file
-from .train import check_run_folder, train
+from .train import check_resume, check_run_folder, train
 
 INTERRUPTED = "interrupted; run the same command with --resume to continue from the last finished epoch"
 
@@ -52,8 +52,8 @@ def resolve_split(args, default: str) -> str:
         return args.split
     if split_file(args.data, default) is not None:
         return default
-    note(args, f"{args.data} has no ImageSets/{default}.txt (lidar/ or radar/): using every frame "
-               f"(--split all says so, --split NAME|FILE chooses)")
+    note(args, f"{args.data} has no ImageSets/{default}.txt (in lidar/ or radar/): using every frame "
+               f"(--split all to say so, --split NAME|FILE to choose)")
     return ALL
 
 
@@ -68,6 +68,8 @@ def run(args) -> int:
     ds = DetectionDataset(args.data, cfg, radar=args.radar, split=split)
     if len(ds) == 0:
         raise ValueError(f"no labelled frames to train on in {args.data} ({ds.split_source}, radar {ds.velodyne})")
+    if mode == "resume":
+        check_resume(args.out, ds, cfg, args.epochs, args.seed)
     what = {"new": "training", "resume": "resuming", "restart": "starting over"}[mode]
     note(args, f"{what} on {ds.split_source}: {len(ds)} frames, radar {ds.velodyne}; config {cfg.name}, "
                f"{args.epochs} epochs, seed {args.seed}")

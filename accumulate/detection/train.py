@@ -97,8 +97,9 @@ def load_checkpoint(path) -> dict:
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError, EOFError, ... on non-checkpoints
-        raise ValueError(f"{path} is not a radsim detector checkpoint (torch.load: {type(e).__name__}: "
-                         f"{_first_line(e)})") from e
+        why = {"UnpicklingError": "not a file of plain tensors and values", "EOFError": "the file ends early"}
+        raise ValueError(f"{path} is not a radsim detector checkpoint (torch.load: "
+                         f"{why.get(type(e).__name__) or type(e).__name__ + ': ' + _first_line(e)})") from e
     missing = [k for k in ("model", "config", "epoch") if not isinstance(ck, dict) or k not in ck]
     if missing:
         raise ValueError(f"{path} is not a radsim detector checkpoint (no {', '.join(repr(k) for k in missing)} "
@@ -148,6 +149,26 @@ def check_run_folder(out_dir, resume: bool = False, force: bool = False) -> str:
                       "(deleting its checkpoints)")
 
 
+def check_resume(out_dir, dataset, cfg: DetectorConfig, epochs: int, seed: int) -> dict:
+    """The checkpoint ``out_dir/last.pt``, or ValueError unless it is the same job: the same
+    data (frames and their ids), config, epochs (its one-cycle schedule) and seed."""
+    last = Path(out_dir) / "last.pt"
+    ck = load_checkpoint(last)
+    total_steps = epochs * math.ceil(len(dataset) / cfg.batch_size)
+    if ck["total_steps"] != total_steps or ck["seed"] != seed:
+        raise ValueError(f"{last}: trained for {ck['total_steps']} steps with seed {ck['seed']}; "
+                         f"resume needs the same --epochs, data and --seed")
+    if ck["config"] != cfg.to_dict():
+        changed = sorted(k for k, v in cfg.to_dict().items() if ck["config"].get(k) != v)
+        raise ValueError(f"{last}: trained with another config ({', '.join(changed)} differ); resume needs the "
+                         "same --config, --batch-size and --lr")
+    old, data = ck.get("data"), dataset_identity(dataset)
+    if old is not None and (old["frames"], old["frame_ids_sha1"]) != (data["frames"], data["frame_ids_sha1"]):
+        raise ValueError(f"{last}: trained on other frames ({old['frames']} of {old['split']}, now "
+                         f"{data['frames']} of {data['split']}); resume needs the same --data, --radar and --split")
+    return ck
+
+
 def dataset_identity(dataset) -> dict:
     """What a checkpoint records of the data it was trained on (frames, their ids, the radar folder)."""
     ids = list(getattr(dataset, "frame_ids", []))
@@ -195,18 +216,7 @@ def train(dataset, cfg: DetectorConfig, epochs: int, out_dir, seed: int = 0, res
     last = out_dir / "last.pt"
     data = dataset_identity(dataset)
     if mode == "resume":
-        ck = load_checkpoint(last)
-        if ck["total_steps"] != total_steps or ck["seed"] != seed:
-            raise ValueError(f"{last}: trained for {ck['total_steps']} steps with seed {ck['seed']}; "
-                             f"resume needs the same --epochs, data and --seed")
-        if ck["config"] != cfg.to_dict():
-            changed = sorted(k for k, v in cfg.to_dict().items() if ck["config"].get(k) != v)
-            raise ValueError(f"{last}: trained with another config ({', '.join(changed)} differ); resume needs the "
-                             "same --config, --batch-size and --lr")
-        old = ck.get("data")
-        if old is not None and (old["frames"], old["frame_ids_sha1"]) != (data["frames"], data["frame_ids_sha1"]):
-            raise ValueError(f"{last}: trained on other frames ({old['frames']} of {old['split']}, now "
-                             f"{data['frames']} of {data['split']}); resume needs the same --data, --radar and --split")
+        ck = check_resume(out_dir, dataset, cfg, epochs, seed)
         det = Detector(ck["_config"])
         cfg = det.cfg
         opt, sched = _optimiser(det.model, cfg, total_steps)
