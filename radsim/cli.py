@@ -43,7 +43,8 @@ GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 #: what Ctrl-C prints for a command whose module declares no ``INTERRUPTED`` line
 NOTHING_WRITTEN = "interrupted; nothing was written"
 RESUMES = "interrupted; run the same command again to resume"
-_INTERRUPTED_FALLBACK = {"generate": RESUMES}  # generate resumes by design (its module says so once it declares it)
+# commands whose module does not declare INTERRUPTED yet but resume by design
+_INTERRUPTED_FALLBACK = {"generate": RESUMES}
 
 
 # --------------------------------------------------------------------------------------------

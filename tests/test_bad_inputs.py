@@ -247,7 +247,7 @@ def _interrupt(argv, ready, tmp_path) -> subprocess.CompletedProcess:
 
 def test_ctrl_c_in_generate_says_a_rerun_resumes(tmp_path):
     out = tmp_path / "data"
-    r = _interrupt(["generate", "--scenario", "urban", "--frames", "200", "--no-lidar", "--quiet", "--out", str(out)],
+    r = _interrupt(["generate", "--scenario", "urban", "--frames", "600", "--no-lidar", "--quiet", "--out", str(out)],
                    lambda: (out / "radar" / "training" / "velodyne" / "00001.bin").exists(), tmp_path)
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
