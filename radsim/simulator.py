@@ -36,6 +36,7 @@ from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
 from .sensors.lidar import LidarConfig, LidarModel
 from .sensors.odometry import Odometry, OdometryConfig
 from .sensors.rig import SensorRig
+from .parallel import frames_in_workers
 from .sensors.timing import Clock, NoRadarScanError, TimingConfig
 
 LIDAR_SENSOR_CODE = 1
@@ -66,6 +67,44 @@ def _config_dict(obj):
     return obj
 
 
+class SimulatorSpec:
+    """How to build a :class:`Simulator`: its arguments, picklable, so that another process (a
+    worker of ``frames(workers=N)``, of ``radsim generate``, a Ray task on another machine) builds
+    the same simulator with :meth:`make`::
+
+        spec = SimulatorSpec("urban", seed=0, sequence=2, frames=300, lidar=False)
+        sim = spec.make()                 # == Simulator("urban", seed=0, sequence=2, ...)
+        sim.spec                          # the spec of a simulator, its scenario already built
+
+    ``scenario`` is what ``Simulator`` takes first (a preset name or a ``Scenario``); ``options``
+    its keyword arguments. ``sim.spec`` holds the built ``Scenario`` in place of a preset name, so
+    that making it again (about 35 ms) skips building the scene (0.1-1 s).
+    """
+
+    def __init__(self, scenario: "str | Scenario" = "urban", **options):
+        self.scenario = scenario
+        self.options = options
+
+    def make(self) -> "Simulator":
+        return Simulator(self.scenario, **self.options)
+
+    def replace(self, **options) -> "SimulatorSpec":
+        """The same spec with some keyword arguments changed."""
+        return SimulatorSpec(self.scenario, **{**self.options, **options})
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SimulatorSpec):
+            return NotImplemented
+        same = (self.scenario is other.scenario or  # a built Scenario is equal only to itself
+                isinstance(self.scenario, str) and self.scenario == other.scenario)
+        return same and self.options == other.options
+
+    def __repr__(self) -> str:
+        scenario = self.scenario if isinstance(self.scenario, str) else f"<Scenario {self.scenario.name}>"
+        args = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
+        return f"SimulatorSpec({scenario!r}{', ' if args else ''}{args})"
+
+
 class Simulator:
     """Frames of one simulated sequence.
 
@@ -94,8 +133,8 @@ class Simulator:
                  rig: SensorRig | None = None, **scenario_options):
         if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
             raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
-        # the arguments, as given: worker processes of frames(workers=N) rebuild the same simulator
-        # (with the scenario itself, once built, so that they need not build the scene again)
+        # the arguments, as given, for self.spec (with the scenario itself once built, so that a
+        # worker process making the simulator from the spec does not build the scene again)
         options = dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar, timing=timing,
                        odometry=odometry, labels=labels, lidar_config=lidar_config, radar_rays=radar_rays,
                        raycaster=raycaster, rig=rig)
@@ -117,7 +156,7 @@ class Simulator:
                 if need > _preset_duration(scenario):
                     scenario_options["duration"] = need + 0.5
             self.scenario = make_scenario(scenario, self.seed, self.sequence, **scenario_options)
-        self._spec = (self.scenario, options)
+        self.spec = SimulatorSpec(self.scenario, **options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
         if self.n_frames > n_max:
@@ -182,9 +221,7 @@ class Simulator:
             for j in indices:
                 yield self.frame(j)
             return
-        from .parallel import frames_in_workers
-
-        yield from frames_in_workers(self, self._spec, [int(j) for j in indices], int(workers), STATE_BLOCK)
+        yield from frames_in_workers(self, [int(j) for j in indices], int(workers), STATE_BLOCK)
 
     # --- one frame --------------------------------------------------------------------------
     def frame(self, j: int) -> Frame:
@@ -196,8 +233,7 @@ class Simulator:
         radar, rtruth = self.radar_scan(j)
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         calib = self.rig.calibration
-        t_pose = self.clock.pose_time(j)
-        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self._T_ego_camera)
+        poses = self.poses(j)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
         label_rng = sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j) if self.label_config.noisy else None
@@ -209,6 +245,16 @@ class Simulator:
                       lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64),
                       lidar_point_time=ltruth[3] if lidar is not None else np.zeros(0), **rtruth)
         return Frame(obs, truth)
+
+    def poses(self, j: int):
+        """The odometry poses of frame ``j`` (``Poses``: what the pose file holds)."""
+        return self.odometry.poses(j, self._ego(self.clock.pose_time(j)).T_world_body[0], self._T_ego_camera)
+
+    def radar_and_poses(self, j: int):
+        """Frame ``j``'s radar columns (N, 7) and odometry poses alone, without lidar, labels and
+        truth: the same numbers as :meth:`frame` gives (what stacking earlier scans needs)."""
+        self._prefetch_states(j)
+        return self.radar_scan(j)[0], self.poses(j)
 
     def radar_scan(self, j: int):
         """Radar columns (N, 7) of frame ``j`` and its truth fields."""
@@ -348,4 +394,4 @@ def _radar_model(radar):
     raise ValueError(f"radar must be a preset name, a RadarConfig or a RadarModel, got {type(radar).__name__}")
 
 
-__all__ = ["Simulator", "sensor_rng"]
+__all__ = ["Simulator", "SimulatorSpec", "sensor_rng"]

@@ -1,8 +1,17 @@
-"""``radsim generate``: export -> load equals the simulator, same bytes for any worker count and
-after an interrupted run, stacked radar built with the VoD pose chain, exact chain without noise."""
+"""``radsim generate``: export -> load equals the simulator, same bytes for any worker count, chunking
+and after an interrupted or killed run (finished frames are not rewritten), stacked radar built with
+the VoD pose chain (in memory, equal to reading the files back), exact chain without noise, and
+folders radsim did not write are refused."""
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +26,7 @@ from radsim.frame import VOD_CLASSES
 from radsim.geometry import inv_T
 
 SMALL = dict(scenario="urban", sequences=2, frames=4, seed=3, gap=2, lidar=True, progress=False)
+RADAR = dict(scenario="urban", sequences=2, frames=4, seed=3, gap=2, lidar=False, progress=False)  # faster
 
 
 def tree_bytes(root: Path) -> dict[str, bytes]:
@@ -30,9 +40,26 @@ def small(tmp_path_factory):
     return out, meta
 
 
+@pytest.fixture(scope="module")
+def radar_only(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen") / "radar"
+    gen.generate(out, **RADAR)
+    return out
+
+
 def _sim(meta, s):
-    spec = dict(meta["generator"])
-    return gen._simulator(spec, s)
+    return gen.sequence_spec(meta["generator"], s).make()
+
+
+def file_stats(root: Path) -> dict[str, tuple[int, int]]:
+    """(inode, mtime_ns) of every file: a file rewritten (even with the same bytes) changes them."""
+    return {str(p.relative_to(root)): (p.stat().st_ino, p.stat().st_mtime_ns)
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def checksums(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 def test_layout_and_metadata(small):
@@ -117,34 +144,155 @@ def test_stacked_radar_uses_the_pose_chain_within_a_sequence(small):
         assert np.all(np.diff(stack[:, 6]) <= 0)  # newest scan first
 
 
-def test_workers_give_identical_bytes(small, tmp_path):
+def test_stacks_made_in_memory_equal_stacks_read_back_from_the_files(small):
+    """The generator stacks in memory; reading the written scans, calib and pose files back and
+    stacking those gives the same bytes (the files print the float64 matrices exactly)."""
+    out, meta = small
+    rad, pose = out / "radar" / "training", out / "lidar" / "training" / "pose"
+    for s in meta["sequences"]:
+        history = []
+        for number in range(s["first_frame"], s["last_frame"] + 1):
+            fid = gen.frame_id(number)
+            T_cr, _ = vf.read_calib(rad / "calib" / f"{fid}.txt")
+            history.append((number, vf.read_bin(rad / "velodyne" / f"{fid}.bin", vf.RADAR_WIDTH), T_cr,
+                            vf.read_pose(pose / f"{fid}.json").T_odom_camera))
+            for n in gen.STACKS:
+                want = gen.stack_radar(history, n)
+                assert gen.stacked_file(out, n, fid).read_bytes() == vf.bin_bytes(want), (fid, n)
+
+
+def test_workers_and_chunks_give_identical_bytes(small, radar_only, tmp_path):
+    """Two worker processes, and units of 1 or 3 frames (whose stacks need the scans of the unit
+    before, recomputed radar-only), write the very same tree."""
     out, _ = small
-    other = tmp_path / "ds"
-    gen.generate(other, workers=2, **SMALL)
+    other = tmp_path / "w2"
+    gen.generate(other, **SMALL, workers=2, chunk=3)
     assert tree_bytes(other) == tree_bytes(out)
+    other = tmp_path / "c1"
+    gen.generate(other, **RADAR, chunk=1)
+    assert tree_bytes(other) == tree_bytes(radar_only)
 
 
-def test_resume_after_interruption_gives_identical_bytes(small, tmp_path, monkeypatch):
-    out, _ = small
+def test_units_cover_the_frames_in_chunks(tmp_path):
+    spec = dict(scenario="urban", sequences=2, frames=10, seed=0, lidar=False, gap=1, split=[1, 0, 0], options={})
+    meta = {"generator": spec, "sequences": [{"sequence": s, "first_frame": 11 * s, "frames": 10} for s in (0, 1)]}
+    one = gen.plan_units(tmp_path, meta, [None, None], spec, slots=1)
+    assert [(u.sequence, u.start, u.stop) for u in one] == [(0, 0, 10), (1, 0, 10)]  # whole sequences
+    four = gen.plan_units(tmp_path, meta, [None, None], spec, slots=2, chunk=4)
+    assert [(u.sequence, u.start, u.stop) for u in four] == [(0, 0, 3), (0, 3, 7), (0, 7, 10),
+                                                             (1, 0, 3), (1, 3, 7), (1, 7, 10)]
+    assert len({u.key for u in four}) == 2 and all(Path(u.out).is_absolute() for u in four)
+
+
+class _Interrupt:
+    """Raise KeyboardInterrupt (as Ctrl-C) when the ``after``-th frame is about to be staged."""
+
+    def __init__(self, after: int):
+        self.after, self.calls, self.real = after, 0, gen._stage_frame
+
+    def __call__(self, *args):
+        self.calls += 1
+        if self.calls > self.after:
+            raise KeyboardInterrupt
+        self.real(*args)
+
+
+def test_resume_after_interruption_gives_identical_bytes_and_keeps_finished_frames(radar_only, tmp_path,
+                                                                                      monkeypatch):
+    out = radar_only
     part = tmp_path / "ds"
-    real_write, calls = gen.write_frame, []
-
-    def interrupted(*args):
-        if len(calls) == 5:
-            raise KeyboardInterrupt  # as Ctrl-C after five frames
-        calls.append(args)
-        real_write(*args)
-
-    monkeypatch.setattr(gen, "write_frame", interrupted)
+    # units of 2 frames, each made durable when done; Ctrl-C in the third unit
+    monkeypatch.setattr(gen, "_stage_frame", _Interrupt(after=5))
     with pytest.raises(KeyboardInterrupt):
-        gen.generate(part, **SMALL)
-    monkeypatch.setattr(gen, "write_frame", real_write)
-    assert not (part / "radar_3frames/training/velodyne").exists()
-    # what a kill would leave: a temporary file and a frame with only some of its files
-    (part / "radar/training/velodyne/.00001.bin.abc123.tmp").write_bytes(b"half")
+        gen.generate(part, chunk=2, **RADAR)
+    monkeypatch.undo()
+    assert not list(part.rglob(".*.tmp"))  # the interrupted unit removed its temporary files
+    done = sorted(p.stem for p in (part / "radar_5frames/training/velodyne").iterdir())
+    assert done == ["00000", "00001", "00002", "00003"]  # two whole units; the third left nothing
+    # what a kill would leave besides: a temporary file and a frame with only some of its files
+    (part / "radar/training/velodyne/.00007.bin.abc123.tmp").write_bytes(b"half")
     (part / "ground_truth/00002.npz").unlink()
-    gen.generate(part, **SMALL)
+    before = file_stats(part)
+    gen.generate(part, chunk=2, **RADAR)
     assert tree_bytes(part) == tree_bytes(out)
+    after = file_stats(part)
+    finished = [k for k in before if any(f"{n:05d}" in k for n in (0, 1, 3))]
+    assert len(finished) == 3 * 8 and all(after[k] == before[k] for k in finished)  # not rewritten
+    assert all(after[k] == before[k] for k in before if "ImageSets" in k or k == "radsim.json")
+    again = file_stats(part)
+    gen.generate(part, **RADAR)  # nothing left to do: nothing touched
+    assert file_stats(part) == again
+
+
+def test_cli_ctrl_c_says_a_rerun_resumes_and_leaves_no_partial_file(radar_only, tmp_path, monkeypatch, capsys):
+    out = radar_only
+    part = tmp_path / "ds"
+    monkeypatch.setattr(gen, "_stage_frame", _Interrupt(after=3))
+    args = ["generate", "--out", str(part), "--scenario", "urban", "--sequences", "2", "--frames", "4",
+            "--seed", "3", "--gap", "2", "--chunk", "2", "--no-lidar", "--no-progress"]
+    assert cli_main(args) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("radsim generate: interrupted") and "again to resume" in err[0]
+    assert not list(part.rglob(".*.tmp"))
+    ref = tree_bytes(out)
+    assert all(ref[k] == v for k, v in tree_bytes(part).items())  # every file there is whole
+    monkeypatch.undo()
+    assert cli_main(args) == 0
+    assert tree_bytes(part) == ref
+
+
+_KILLED_RUN = """
+import sys
+from radsim.datasets.generate import generate
+generate(sys.argv[1], scenario="urban", sequences=1, frames=40, seed=5, lidar=False, chunk=4, progress=False)
+"""
+
+
+def test_a_killed_run_shows_no_partial_file_and_resumes(tmp_path):
+    """SIGKILL in the middle of a run (no Python clean-up at all): every file under its final name
+    is whole, and a rerun finishes the same bytes as an uninterrupted run."""
+    ref = tmp_path / "ref"
+    gen.generate(ref, scenario="urban", sequences=1, frames=40, seed=5, lidar=False, chunk=4, progress=False)
+    part = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_RUN, str(part)])
+    stacks = part / "radar_5frames/training/velodyne"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if stacks.is_dir() and len(list(stacks.iterdir())) >= 8:
+            break
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    written = [p for p in part.rglob("*") if p.is_file() and not p.name.endswith(".tmp")]
+    assert 0 < len([p for p in written if p.parent == stacks]) < 40, "the kill was meant to land mid-run"
+    want = tree_bytes(ref)
+    for p in written:
+        assert p.read_bytes() == want[str(p.relative_to(part))], p
+    gen.generate(part, scenario="urban", sequences=1, frames=40, seed=5, lidar=False, chunk=4, progress=False)
+    assert tree_bytes(part) == want
+
+
+def test_refuses_a_folder_radsim_did_not_write(vod_example, tmp_path, capsys):
+    """A copy of real VoD frames (no radsim.json) is never written into; nor is the working folder
+    (--out ''); each with one line naming the option and the folder."""
+    fake = tmp_path / "fakevod"
+    shutil.copytree(vod_example, fake)
+    before = checksums(fake)
+    assert cli_main(["generate", "--out", str(fake), "--frames", "5", "--no-lidar", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"radsim generate: --out {fake}: folder is not empty and has no radsim.json")
+    assert checksums(fake) == before
+    assert cli_main(["generate", "--out", "", "--frames", "5", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("radsim generate: --out '': an empty path")
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert cli_main(["generate", "--out", str(afile), "--frames", "5", "--no-progress"]) == 2
+    assert capsys.readouterr().err.strip() == f"radsim generate: --out {afile}: is a file, not a folder"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    gen.generate(empty, scenario="straight", frames=2, lidar=False, progress=False)  # an empty folder is fine
+    assert (empty / "radsim.json").is_file()
 
 
 def test_resume_refuses_a_different_dataset(small, tmp_path):

@@ -194,7 +194,7 @@ def test_frames_from_worker_processes_are_the_same_bytes():
     got = list(sim.frames(order, workers=2))
     # the first ones simulated here while the workers start, and every one from the workers:
     for local in (True, False):
-        got += list(frames_in_workers(sim, sim._spec, order, 2, STATE_BLOCK, local_until_ready=local))
+        got += list(frames_in_workers(sim, order, 2, STATE_BLOCK, local_until_ready=local))
     assert [f.observation.index for f in got] == order * 3
     for f in got:
         ref = sim.frame(f.observation.index)

@@ -3,6 +3,7 @@
 ::
 
     radsim generate --scenario urban --sequences 4 --frames 200 --seed 0 --out DIR [--workers N] [--no-lidar]
+                    [--engine local|ray] [--address ADDR] [--chunk FRAMES]
 
 writes (``NNNNN`` = 5-digit frame number)::
 
@@ -16,10 +17,25 @@ writes (``NNNNN`` = 5-digit frame number)::
     DIR/ground_truth/NNNNN.npz                          exact truth (radsim.datasets.truth_io)
 
 Frame numbers run on across sequences with ``--gap`` unused numbers between sequences (like VoD's
-clips), so sequence ``s`` holds frames ``s * (frames + gap)`` onwards. Every frame is regenerated
-from its own random streams (the simulator's guarantee), every file is written atomically, and the
-bytes do not depend on ``--workers``. An interrupted run resumes: ``radsim.json`` must match, frames
-whose files all exist are skipped, stale temporary files are removed.
+clips), so sequence ``s`` holds frames ``s * (frames + gap)`` onwards.
+
+How it runs. The work unit is a chunk of contiguous frames of one sequence (:class:`WorkUnit`):
+the unit makes its sequence's simulator once (the scene, built by the driver for ``radsim.json``,
+travels with the unit), simulates its frames in order and writes every file of each frame,
+the stacked clouds included, which it makes in memory from the same numbers the single files
+hold. A chunk's first frames need the last scans before the chunk: the unit recomputes them
+(radar only) rather than read another unit's files, so units are independent and can run
+anywhere. Units run on an engine (:mod:`radsim.engines`): ``local`` (this process, or ``--workers``
+spawned processes) or ``ray`` (one task per unit, on a local Ray instance or a cluster). A frame
+depends only on (seed, sequence, index), so the bytes depend neither on the engine, nor on the
+number of workers, nor on the chunking.
+
+Safety. ``--out`` must be new, empty or a dataset radsim wrote (it has ``radsim.json``); anything
+else is refused before a byte is written. ``radsim.json`` is written first; a unit's files go to
+temporary siblings, are made durable together (one file-system sync, not one per file) and are
+then renamed into place (:class:`~radsim.datasets.vod_files.StagedFiles`), so a killed run never
+shows a partial file. An interrupted run resumes: ``radsim.json`` must match, leftover temporary
+files are removed, frames whose files all exist are skipped (not rewritten), the rest are written.
 
 Stacked radar (``radar_Nframes``): for frame ``j`` the scans of frames ``j, j-1, ..`` (at most N,
 never from an earlier sequence, so fewer at a sequence start) are moved into frame ``j``'s radar
@@ -28,27 +44,38 @@ frame with the odometry pose chain of the written files (``vod-format.md``)::
     T_rj_ri = inv(T_camera_radar) @ inv(T_odom_camera(j)) @ T_odom_camera(i) @ T_camera_radar
 
 and get ``time = i - j`` (0, -1, ...), newest scan first; RCS and the velocities are kept as
-measured (VoD does not rotate them).
+measured (VoD does not rotate them). The matrices are the numbers the files hold (the calib and
+pose files print float64 exactly, the scans are float32), so a cloud made in memory equals one
+made by reading the files back.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..geometry import apply_T
 from . import vod_files as vf
-from .truth_io import TRUTH_VERSION, save_truth
+from .truth_io import TRUTH_VERSION, truth_bytes
 from .vod import SPLITS
 
 STACKS = (3, 5)
+HISTORY = max(STACKS) - 1  # earlier scans the largest stack needs
 DEFAULT_SPLIT = (0.6, 0.15, 0.25)  # roughly VoD's 5139 / 1296 / 2247 frames
+MIN_UNIT_FRAMES = 50  # a unit's fixed cost (simulator from its spec, the history scans) is ~60 ms
+UNITS_PER_SLOT = 3  # units per worker when sequences are split, so the last ones balance out
+COMMIT_SECONDS = 2.0  # a unit makes its written frames durable and visible at least this often
+
+
+class OutputError(ValueError):
+    """``--out`` cannot be written: the message names the option, the folder and why."""
 
 
 # ----------------------------------------------------------------------------------- layout
@@ -57,13 +84,14 @@ def frame_id(number: int) -> str:
 
 
 def frame_files(out: Path, fid: str, lidar: bool) -> list[Path]:
-    """Every file that frame ``fid`` owns in the first pass (all but the stacked radar)."""
+    """Every file that frame ``fid`` owns: radar scan, radar calib, lidar calib, pose, labels,
+    truth, (lidar scan,) then the stacked clouds of :data:`STACKS`."""
     lid, rad = out / "lidar" / "training", out / "radar" / "training"
     files = [rad / "velodyne" / f"{fid}.bin", rad / "calib" / f"{fid}.txt", lid / "calib" / f"{fid}.txt",
              lid / "pose" / f"{fid}.json", lid / "label_2" / f"{fid}.txt", out / "ground_truth" / f"{fid}.npz"]
     if lidar:
         files.append(lid / "velodyne" / f"{fid}.bin")
-    return files
+    return files + [stacked_file(out, n, fid) for n in STACKS]
 
 
 def stacked_file(out: Path, n: int, fid: str) -> Path:
@@ -90,38 +118,66 @@ def split_sequences(n_sequences: int, fractions=DEFAULT_SPLIT) -> list[str]:
 
 
 # ----------------------------------------------------------------------------------- metadata
-def _simulator(spec: dict, sequence: int):
-    from ..simulator import Simulator
+def sequence_spec(spec: dict, sequence: int):
+    """The :class:`~radsim.simulator.SimulatorSpec` of one sequence of the dataset ``spec``."""
+    from ..simulator import SimulatorSpec
 
-    return Simulator(spec["scenario"], seed=spec["seed"], sequence=sequence, frames=spec["frames"],
-                     lidar=spec["lidar"], **spec["options"])
+    return SimulatorSpec(spec["scenario"], seed=spec["seed"], sequence=sequence, frames=spec["frames"],
+                         lidar=spec["lidar"], **spec["options"])
 
 
-def build_meta(spec: dict, sims: dict | None = None) -> dict:
-    """The ``radsim.json`` content (JSON-able; floats round-trip exactly through ``json``).
+def _describe_sequence(task) -> tuple[dict, object]:
+    """``(radsim.json entry, SimulatorSpec with its scene built)`` of one sequence (a unit of the
+    engine's first pass)."""
+    spec, sequence, split = task
+    sim = sequence_spec(spec, sequence).make()
+    first = sequence * (spec["frames"] + spec["gap"])
+    entry = {
+        "sequence": sequence, "split": split, "first_frame": first, "last_frame": first + len(sim) - 1,
+        "frames": len(sim),
+        "timestamps": [sim.clock.delivery_time(j) for j in range(len(sim))],
+        "radar_timestamps": [sim.clock.radar_timestamp(j) for j in range(len(sim))],
+        "config": sim.config,
+    }
+    return entry, sim.spec
 
-    The simulators it builds are left in ``sims`` (sequence -> Simulator) for reuse.
-    """
+
+def _meta(spec: dict, entries: list[dict]) -> dict:
     import radsim
 
-    splits = split_sequences(spec["sequences"], spec["split"])
-    sims = {} if sims is None else sims
-    seqs = []
-    for s in range(spec["sequences"]):
-        sim = sims[s] = _simulator(spec, s)
-        first = s * (spec["frames"] + spec["gap"])
-        seqs.append({
-            "sequence": s, "split": splits[s], "first_frame": first, "last_frame": first + len(sim) - 1,
-            "frames": len(sim),
-            "timestamps": [sim.clock.delivery_time(j) for j in range(len(sim))],
-            "radar_timestamps": [sim.clock.radar_timestamp(j) for j in range(len(sim))],
-            "config": sim.config,
-        })
     meta = {"format": "radsim-vod", "radsim_version": radsim.__version__, "truth_version": TRUTH_VERSION,
             "generator": {k: spec[k] for k in ("scenario", "sequences", "frames", "seed", "lidar", "gap",
                                                "split", "options")},
-            "sequences": seqs}
+            "sequences": entries}
     return json.loads(json.dumps(meta))  # normalise (tuples -> lists) so resume compares like with like
+
+
+def build_meta(spec: dict, engine=None) -> tuple[dict, list]:
+    """The ``radsim.json`` content (JSON-able; floats round-trip exactly through ``json``) and each
+    sequence's simulator spec with its scene built (sent with the units, so that they do not build
+    it again). The sequences are described on ``engine`` (default: here), in parallel."""
+    from ..engines import LocalEngine
+
+    splits = split_sequences(spec["sequences"], spec["split"])
+    tasks = [(spec, s, splits[s]) for s in range(spec["sequences"])]
+    found = {item[1]: result for item, result, _ in (engine or LocalEngine()).map(_describe_sequence, tasks)}
+    entries = [found[s][0] for s in range(spec["sequences"])]
+    return _meta(spec, entries), [found[s][1] for s in range(spec["sequences"])]
+
+
+def check_out(out) -> Path:
+    """``out`` as a folder ``generate`` may write: new, empty, or a dataset radsim wrote (it holds
+    ``radsim.json``). Raises :class:`OutputError` naming ``--out`` and the folder otherwise."""
+    if out is None or str(out).strip() == "":
+        raise OutputError(f"--out {str(out or '')!r}: an empty path would write into the current folder; "
+                          "give the dataset folder")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"--out {path}: is a file, not a folder")
+    if path.is_dir() and not (path / "radsim.json").is_file() and any(path.iterdir()):
+        raise OutputError(f"--out {path}: folder is not empty and has no radsim.json, so radsim did not "
+                          "write it; refusing to write into it (choose a new or empty folder)")
+    return path
 
 
 def _write_or_check_meta(out: Path, meta: dict) -> None:
@@ -132,7 +188,8 @@ def _write_or_check_meta(out: Path, meta: dict) -> None:
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise vf.VodFormatError(path, f"cannot resume: existing radsim.json is not JSON ({e})") from None
         if old != meta:
-            diff = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k))
+            diff = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k)) \
+                if isinstance(old, dict) else ["everything"]
             raise vf.VodFormatError(path, f"cannot resume: {out} holds a different dataset (radsim.json "
                                           f"differs in {', '.join(diff)}); use a new --out folder")
         return
@@ -145,147 +202,267 @@ def _write_image_sets(out: Path, meta: dict) -> None:
         ids[s["split"]] += [frame_id(n) for n in range(s["first_frame"], s["last_frame"] + 1)]
     for tree in ("lidar", "radar") + tuple(f"radar_{n}frames" for n in STACKS):
         for name in SPLITS:
-            vf.atomic_write(out / tree / "ImageSets" / f"{name}.txt", "".join(f"{i}\n" for i in ids[name]))
+            path, text = out / tree / "ImageSets" / f"{name}.txt", "".join(f"{i}\n" for i in ids[name])
+            if not (path.is_file() and path.read_text() == text):  # a resumed run leaves them be
+                vf.atomic_write(path, text)
 
 
 def _remove_stale_temp_files(out: Path) -> int:
-    """Temporary files an interrupted run left behind (``atomic_write``'s ``.NAME.XXXX.tmp``)."""
+    """Temporary files an interrupted run left behind (``.NAME.XXXX.tmp``)."""
     n = 0
-    for p in out.rglob(".*.tmp"):
+    for p in out.rglob(f".*{vf.TEMP_SUFFIX}"):
         if p.is_file():
             p.unlink()
             n += 1
     return n
 
 
-# ----------------------------------------------------------------------------------- one frame
-_SIMS: dict[int, object] = {}  # per process: sequence -> Simulator (scene built once)
-_SPEC: dict | None = None
+def _existing_names(out: Path, lidar: bool) -> dict[Path, set[str]]:
+    """The file names in each folder a frame writes to (one listing per folder, not a stat per file)."""
+    folders = {p.parent for p in frame_files(out, frame_id(0), lidar)}
+    names = {}
+    for folder in folders:
+        try:
+            names[folder] = {e.name for e in os.scandir(folder)}
+        except FileNotFoundError:
+            names[folder] = set()
+    return names
 
 
-def _init_worker(spec: dict) -> None:
-    global _SPEC
-    _SPEC = spec
-    _SIMS.clear()
+# ----------------------------------------------------------------------------------- work units
+@dataclass
+class WorkUnit:
+    """Frames ``start .. stop - 1`` of one sequence, written by one task."""
+
+    out: str  # the dataset folder (absolute: the task may run in another folder or on another machine)
+    sequence: int
+    start: int  # first frame index within the sequence
+    stop: int  # one past the last
+    first_frame: int  # frame number of the sequence's frame 0
+    lidar: bool
+    spec: object  # the sequence's SimulatorSpec, its scene built
+    key: str  # names the spec in a worker's simulator cache: the sequence's arguments as JSON
+
+    @property
+    def frames(self) -> int:
+        return self.stop - self.start
 
 
-def write_frame(out: Path, spec: dict, sequence: int, index: int, number: int) -> None:
-    """Simulate frame ``index`` of ``sequence`` and write all its first-pass files."""
-    sim = _SIMS.get(sequence)
-    if sim is None:
-        sim = _SIMS[sequence] = _simulator(spec, sequence)
-    frame = sim.frame(index)
-    obs, fid = frame.observation, frame_id(number)
-    files = frame_files(out, fid, spec["lidar"])
-    calib = obs.calib
-    kitti = vf.labels_to_kitti(obs.labels, calib.T_camera_radar, calib.P2, sim.rig.image_size,
-                               T_camera_lidar=calib.T_camera_lidar)
-    vf.write_bin(files[0], obs.radar)
-    vf.write_calib(files[1], calib.T_camera_radar, calib.P2)
-    vf.write_calib(files[2], calib.T_camera_lidar, calib.P2)  # repr numbers: exact (see write_calib)
-    vf.write_pose(files[3], obs.poses)
-    vf.write_labels(files[4], kitti)
-    save_truth(files[5], frame.truth)
-    if spec["lidar"]:
-        vf.write_bin(files[6], obs.lidar)
+@dataclass
+class UnitResult:
+    sequence: int
+    start: int
+    stop: int
+    written: int  # frames written (the others were already complete)
 
 
-def _work(task) -> int:
-    out, sequence, index, number = task
-    write_frame(Path(out), _SPEC, sequence, index, number)
-    return number
+def plan_units(out: Path, meta: dict, specs: list, spec: dict, slots: int, chunk: int | None = None) -> list[WorkUnit]:
+    """The units of frames still to write. Each sequence is cut into chunks of about ``chunk``
+    frames (default: one unit per sequence on one slot, else enough units for
+    :data:`UNITS_PER_SLOT` per slot, each at least :data:`MIN_UNIT_FRAMES` frames)."""
+    total = sum(s["frames"] for s in meta["sequences"])
+    if chunk is None:
+        chunk = total if slots <= 1 else max(MIN_UNIT_FRAMES, math.ceil(total / (UNITS_PER_SLOT * slots)))
+    names = _existing_names(out, spec["lidar"])
+    units = []
+    for s, sequence_spec_ in zip(meta["sequences"], specs):
+        n = s["frames"]
+        pieces = max(1, math.ceil(n / chunk))
+        bounds = [round(k * n / pieces) for k in range(pieces + 1)]  # nearly equal chunks
+        key = json.dumps({**meta["generator"], "sequence": s["sequence"]}, sort_keys=True)
+        for a, b in zip(bounds, bounds[1:]):
+            done = all(p.name in names[p.parent] for j in range(a, b)
+                       for p in frame_files(out, frame_id(s["first_frame"] + j), spec["lidar"]))
+            if not done:
+                units.append(WorkUnit(str(out.resolve()), s["sequence"], a, b, s["first_frame"], spec["lidar"],
+                                      sequence_spec_, key))
+    return units
 
 
-def stack_radar(out: Path, first: int, number: int, n: int) -> np.ndarray:
-    """The ``radar_{n}frames`` cloud of frame ``number`` from the written single scans and poses."""
-    rad, pose = out / "radar" / "training", out / "lidar" / "training" / "pose"
-    fid = frame_id(number)
-    T_cr_j, _ = vf.read_calib(rad / "calib" / f"{fid}.txt")
-    T_rj_odom = np.linalg.inv(T_cr_j) @ np.linalg.inv(vf.read_pose(pose / f"{fid}.json").T_odom_camera)
+def _frame_done(out: Path, number: int, lidar: bool) -> bool:
+    return all(p.exists() for p in frame_files(out, frame_id(number), lidar))
+
+
+def _calib_as_read(T: np.ndarray) -> np.ndarray:
+    """``T`` as ``read_calib`` returns it from the written file: the printed 3 x 4 rows (exact)
+    under the row 0 0 0 1."""
+    out = np.eye(4)
+    out[:3] = np.asarray(T, np.float64)[:3]
+    return out
+
+
+def stack_radar(history: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], n: int) -> np.ndarray:
+    """The ``radar_{n}frames`` cloud of the newest frame of ``history``.
+
+    ``history``: ``(index, scan (N, 7) float32, T_camera_radar, T_odom_camera)`` of consecutive
+    frames of one sequence, oldest first, ending with the frame to stack (at most ``n`` of them
+    are used; the matrices as the files hold them). The arithmetic is that of reading the files
+    back, so the bytes are the same.
+    """
+    parts = _moved_scans(history, n)
+    return np.concatenate(parts, axis=0)
+
+
+def _moved_scans(history, n: int) -> list[np.ndarray]:
+    """Each of the last ``n`` scans of ``history`` in the newest scan's radar frame, newest first."""
+    j, _, T_cr_j, T_odom_j = history[-1]
+    T_rj_odom = np.linalg.inv(T_cr_j) @ np.linalg.inv(T_odom_j)
     parts = []
-    for i in range(number, max(first, number - n + 1) - 1, -1):
-        scan = vf.read_bin(rad / "velodyne" / f"{frame_id(i)}.bin", vf.RADAR_WIDTH)
-        T_cr_i, _ = vf.read_calib(rad / "calib" / f"{frame_id(i)}.txt")
-        T = T_rj_odom @ vf.read_pose(pose / f"{frame_id(i)}.json").T_odom_camera @ T_cr_i
+    for i, scan, T_cr_i, T_odom_i in reversed(history[-n:]):
+        T = T_rj_odom @ T_odom_i @ T_cr_i
         moved = scan.astype(np.float64)
         moved[:, :3] = apply_T(T, moved[:, :3])
-        moved[:, 6] = i - number
+        moved[:, 6] = i - j
         parts.append(moved.astype(np.float32))
-    return np.concatenate(parts, axis=0)
+    return parts
+
+
+def write_unit(unit: WorkUnit) -> UnitResult:
+    """Simulate and write the frames of ``unit`` whose files are not all there yet (the task of
+    every engine; idempotent: run again, it writes what is missing, with the same bytes)."""
+    from ..parallel import cached_simulator
+
+    out = Path(unit.out)
+    todo = [j for j in range(unit.start, unit.stop) if not _frame_done(out, unit.first_frame + j, unit.lidar)]
+    if not todo:
+        return UnitResult(unit.sequence, unit.start, unit.stop, 0)
+    sim = cached_simulator(unit.spec, unit.key)
+    wanted = set(todo)
+    needed = wanted | {i for j in todo for i in range(max(0, j - HISTORY), j)}  # earlier scans of the stacks
+    history: list = []  # (index, scan, T_camera_radar, T_odom_camera) of the last frames, oldest first
+    calib_texts: dict = {}
+    staged = vf.StagedFiles()
+    last_commit = time.monotonic()
+    try:
+        for j in range(min(needed), todo[-1] + 1):
+            if j not in needed:
+                continue
+            if j in wanted:
+                frame = sim.frame(j)
+                obs = frame.observation
+                radar, poses, calib = obs.radar, obs.poses, obs.calib
+            else:  # an earlier scan a stack needs: recomputed, radar only (never read from another unit)
+                radar, poses = sim.radar_and_poses(j)
+                calib = sim.rig.calibration
+            history = [h for h in history if h[0] >= j - HISTORY]
+            history.append((j, np.ascontiguousarray(radar, "<f4"), _calib_as_read(calib.T_camera_radar),
+                            np.asarray(poses.T_odom_camera, np.float64)))
+            if j in wanted:
+                _stage_frame(staged, out, unit, sim, frame, history, calib_texts)
+                if time.monotonic() - last_commit > COMMIT_SECONDS:
+                    staged.commit()
+                    last_commit = time.monotonic()
+        staged.commit()
+    except BaseException:
+        staged.discard()  # Ctrl-C or an error: no temporary file left, no partial file ever shown
+        raise
+    return UnitResult(unit.sequence, unit.start, unit.stop, len(todo))
+
+
+def _stage_frame(staged, out: Path, unit: WorkUnit, sim, frame, history, calib_texts: dict) -> None:
+    """Every file of one frame, staged (see :class:`~radsim.datasets.vod_files.StagedFiles`)."""
+    obs = frame.observation
+    files = frame_files(out, frame_id(unit.first_frame + frame.observation.index), unit.lidar)
+    calib = obs.calib
+
+    def calib_text(T):  # the same for every frame of a rig: printed once per unit
+        key = (np.asarray(T).tobytes(), np.asarray(calib.P2).tobytes())
+        if key not in calib_texts:
+            calib_texts[key] = vf.calib_text(T, calib.P2)  # repr numbers: exact (see write_calib)
+        return calib_texts[key]
+
+    kitti = vf.labels_to_kitti(obs.labels, calib.T_camera_radar, calib.P2, sim.rig.image_size,
+                               T_camera_lidar=calib.T_camera_lidar)
+    staged.stage(files[0], vf.bin_bytes(obs.radar, files[0]))
+    staged.stage(files[1], calib_text(calib.T_camera_radar))
+    staged.stage(files[2], calib_text(calib.T_camera_lidar))
+    staged.stage(files[3], vf.pose_text(obs.poses, files[3]))
+    staged.stage(files[4], vf.labels_text(kitti, files[4]))
+    staged.stage(files[5], truth_bytes(frame.truth))
+    if unit.lidar:
+        staged.stage(files[6], vf.bin_bytes(obs.lidar, files[6]))
+    parts = _moved_scans(history, max(STACKS))  # newest first: each stack is a prefix
+    for n, path in zip(STACKS, files[-len(STACKS):]):
+        staged.stage(path, vf.bin_bytes(np.concatenate(parts[:n], axis=0), path))
 
 
 # ----------------------------------------------------------------------------------- driver
 def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200, seed: int = 0,
              workers: int = 1, lidar: bool = True, gap: int = 100, split=DEFAULT_SPLIT,
-             progress: bool = True, **options) -> dict:
+             progress: bool = True, engine="local", address: str | None = None, chunk: int | None = None,
+             on_unit=None, **options) -> dict:
     """Write (or finish writing) a dataset; returns the ``radsim.json`` content.
 
     ``options`` go to :class:`radsim.simulator.Simulator` (e.g. ``odometry="none"``) and must be
-    JSON-able, since they are recorded in ``radsim.json``. With ``workers > 1`` the workers are
-    spawned processes, so a calling script needs the usual ``if __name__ == "__main__":`` guard.
+    JSON-able, since they are recorded in ``radsim.json``. ``engine``: ``"local"`` (``workers``
+    processes; spawned, so a calling script needs the usual ``if __name__ == "__main__":`` guard),
+    ``"ray"`` (``address``: ``"local"`` by default, ``"auto"``, ``ray://HOST:PORT``) or an engine
+    object of :mod:`radsim.engines` (used as it is, not closed). ``chunk``: frames per work unit
+    (default: see :func:`plan_units`). ``on_unit(result, where)`` is called here for every finished
+    unit (``where``: the process or Ray node that wrote it).
     """
     from tqdm import tqdm
 
+    from ..engines import make_engine
+
+    out = check_out(out)
     for name, v, lo in (("sequences", sequences, 1), ("frames", frames, 1), ("workers", workers, 1),
                         ("gap", gap, 1), ("seed", seed, 0)):
         if int(v) != v or v < lo:
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-    out = Path(out)
+    if chunk is not None and (int(chunk) != chunk or chunk < 1):
+        raise ValueError(f"chunk must be an integer >= 1 (frames per work unit), got {chunk!r}")
     spec = {"scenario": scenario, "sequences": int(sequences), "frames": int(frames), "seed": int(seed),
             "lidar": bool(lidar), "gap": int(gap), "split": [float(x) for x in split], "options": options}
     try:
         json.dumps(options)
     except TypeError as e:
         raise ValueError(f"simulator options must be JSON-able to be recorded in radsim.json: {e}") from None
-    sims: dict = {}
-    meta = build_meta(spec, sims)
-    out.mkdir(parents=True, exist_ok=True)
-    _write_or_check_meta(out, meta)
-    _remove_stale_temp_files(out)
-    _write_image_sets(out, meta)
+    split_sequences(spec["sequences"], spec["split"])  # bad fractions fail here, before any work
 
-    tasks, total = [], 0
-    for s in meta["sequences"]:
-        for j, number in enumerate(range(s["first_frame"], s["last_frame"] + 1)):
-            total += 1
-            if not all(p.exists() for p in frame_files(out, frame_id(number), spec["lidar"])):
-                tasks.append((str(out), s["sequence"], j, number))
-    bar = tqdm(total=total, initial=total - len(tasks), unit="frame", desc=f"radsim generate {out.name}",
-               disable=not progress)
+    own = isinstance(engine, str)
+    runner = make_engine(engine, workers=int(workers), address=address) if own else engine
     try:
-        if workers == 1 or len(tasks) <= 1:
-            _init_worker(spec)
-            _SIMS.update(sims)  # reuse the scenes built for radsim.json
-            for t in tasks:
-                _work(t)
-                bar.update()
-        else:
-            sims.clear()  # the workers build their own; free the parent's scenes
-            # spawn, not fork: the parent holds ray-casting scenes and maybe threads
-            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                     initializer=_init_worker, initargs=(spec,)) as pool:
-                for _ in pool.map(_work, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers)))):
-                    bar.update()
+        runner.start()  # workers start (import radsim) while this process checks the options
+        meta, specs = build_meta(spec, runner)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_or_check_meta(out, meta)
+        _remove_stale_temp_files(out)
+        _write_image_sets(out, meta)
+        units = plan_units(out, meta, specs, spec, runner.slots, chunk)
+        total = sum(s["frames"] for s in meta["sequences"])
+        bar = tqdm(total=total, initial=total - sum(u.frames for u in units), unit="frame",
+                   desc=f"radsim generate {out.name}", disable=not progress)
+        try:
+            for _, result, where in runner.map(write_unit, units):
+                bar.update(result.stop - result.start)
+                if on_unit is not None:
+                    on_unit(result, where)
+        finally:
+            bar.close()
     finally:
-        bar.close()
-        _SIMS.clear()
-
-    for s in meta["sequences"]:
-        for number in range(s["first_frame"], s["last_frame"] + 1):
-            for n in STACKS:
-                path = stacked_file(out, n, frame_id(number))
-                if not path.exists():
-                    vf.write_bin(path, stack_radar(out, s["first_frame"], number, n))
+        if own:
+            runner.close()
+    _remove_stale_temp_files(out)  # those of a unit attempt that died (Ray ran it again)
     return meta
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, help="output folder (created; an existing one is resumed)")
+    parser.add_argument("--out", required=True,
+                        help="output folder: new, empty, or a radsim dataset to resume (anything else is refused)")
     parser.add_argument("--scenario", default="urban", help="scenario preset: straight, urban, intersection")
     parser.add_argument("--sequences", type=int, default=1, help="number of sequences (clips)")
     parser.add_argument("--frames", type=int, default=200, help="frames per sequence (10 Hz)")
     parser.add_argument("--seed", type=int, default=0, help="dataset seed (same seed, same bytes)")
-    parser.add_argument("--workers", type=int, default=1, help="processes (the bytes do not depend on it)")
+    parser.add_argument("--engine", default="local", choices=("local", "ray"),
+                        help="local: this machine's processes; ray: one Ray task per work unit (pip install 'radsim[ray]')")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local: processes; ray: CPUs of a fresh local Ray instance (the bytes do not depend on it)")
+    parser.add_argument("--address", default=None,
+                        help="ray only: 'local' (default, a fresh instance), 'auto' (the cluster of `ray start`), "
+                             "HOST:PORT or ray://HOST:PORT")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help="frames per work unit (default: whole sequences on one worker, else about 3 units per worker)")
     parser.add_argument("--no-lidar", action="store_true", help="skip the lidar (much faster; no lidar/velodyne)")
     parser.add_argument("--odometry", default="default", choices=("default", "none"),
                         help="odometry noise preset ('none': exact poses)")
@@ -311,15 +488,24 @@ def _parse_options(items: list[str]) -> dict:
 
 
 def run(args) -> int:
+    from ..engines import EngineError
+
     try:
         split = [float(x) for x in args.split.split(",")]
         options = _parse_options(args.option)
         if args.odometry != "default":
             options["odometry"] = args.odometry
+        if args.address is not None and args.engine != "ray":
+            raise ValueError("--address only applies to --engine ray")
         meta = generate(args.out, scenario=args.scenario, sequences=args.sequences, frames=args.frames,
                         seed=args.seed, workers=args.workers, lidar=not args.no_lidar, gap=args.gap,
-                        split=split, progress=not args.no_progress, **options)
-    except (ValueError, OSError) as e:
+                        split=split, progress=not args.no_progress, engine=args.engine, address=args.address,
+                        chunk=args.chunk, **options)
+    except KeyboardInterrupt:
+        print("radsim generate: interrupted; the frames written so far are complete: run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, EngineError) as e:
         print(f"radsim generate: {e}", file=sys.stderr)
         return 2
     n = sum(s["frames"] for s in meta["sequences"])

@@ -54,7 +54,12 @@ def _as_array(value, name: str) -> np.ndarray:
 
 
 def save_truth(path, truth: Truth) -> None:
-    """Write the sidecar atomically (deflated zip of ``.npy``; same truth, same bytes)."""
+    """Write the sidecar atomically (:func:`truth_bytes`)."""
+    atomic_write(path, truth_bytes(truth))
+
+
+def truth_bytes(truth: Truth) -> bytes:
+    """The sidecar's bytes: a deflated zip of ``.npy`` members; same truth, same bytes."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
         for name, arr in truth_to_arrays(truth).items():
@@ -63,7 +68,7 @@ def save_truth(path, truth: Truth) -> None:
             info.external_attr = 0o644 << 16
             with zf.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, arr, allow_pickle=False)
-    atomic_write(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def _required(cls) -> list[str]:

@@ -15,14 +15,18 @@ Formats (see ``docs/datasets.md`` and ``../shared/reference/vod-format.md``):
   lidar yaw = ``-(rotation + pi/2)`` (the devkit's ``get_transformed_3d_label_corners``).
 
 Every reader raises :class:`VodFormatError` (a ``ValueError``) whose message names the file and
-the problem; every writer goes through :func:`atomic_write`, so no partial file is ever visible.
-Numbers are written with Python's ``repr`` (shortest string that round-trips), so write -> read
-is exact in float64.
+the problem. Every writer has an encoder beside it (``bin_bytes``, ``calib_text``, ``pose_text``,
+``labels_text``) and goes through :func:`atomic_write`, so no partial file is ever visible; many
+files at once (a generator's work unit) go through :class:`StagedFiles`, which makes them durable
+with one sync instead of one per file. Numbers are written with Python's ``repr`` (shortest string
+that round-trips), so write -> read is exact in float64.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from decimal import Decimal
@@ -80,6 +84,111 @@ def atomic_write(path, data: bytes | str) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+TEMP_SUFFIX = ".tmp"  # temporary siblings are ".NAME.TOKEN.tmp": hidden, and removable by pattern
+
+
+class StagedFiles:
+    """Many files put in place together, durable with one sync instead of one per file.
+
+    ``stage(path, data)`` writes ``data`` to a temporary sibling ``.NAME.TOKEN.tmp`` (same folder,
+    so the same file system); nothing is visible under ``path`` yet. ``commit()`` then
+
+    1. makes the staged bytes durable: one ``syncfs`` of their file system (Linux), else an
+       ``fsync`` per staged file;
+    2. renames each temporary file over its path (``os.replace``, atomic);
+    3. ``fsync``s each folder, so that the renames are durable too.
+
+    The data is on disk before any name points at it, so neither a killed process nor a power
+    loss can leave a partial file under a final name: a file is there whole or not at all (plus,
+    at worst, stray temporary files, which the generator removes on its next run). ``discard()``
+    removes whatever is staged. Staging the same path twice keeps the last bytes.
+    """
+
+    def __init__(self):
+        self._token = os.urandom(6).hex()  # per batch: two attempts at the same file never collide
+        self._staged: dict[Path, Path] = {}  # final path -> temporary path
+
+    def __len__(self) -> int:
+        return len(self._staged)
+
+    def stage(self, path, data: bytes | str) -> None:
+        path = Path(path)
+        if isinstance(data, str):
+            data = data.encode("utf-8")
+        tmp = path.with_name(f".{path.name}.{self._token}{TEMP_SUFFIX}")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except FileNotFoundError:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            os.fchmod(fd, 0o644)  # as atomic_write: datasets are meant to be shared, whatever the umask
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+        finally:
+            os.close(fd)
+        self._staged[path] = tmp
+
+    def commit(self) -> None:
+        if not self._staged:
+            return
+        folders = sorted({p.parent for p in self._staged})
+        if not _syncfs(folders[0]):
+            for tmp in self._staged.values():
+                fd = os.open(tmp, os.O_RDONLY)
+                try:
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+        for path, tmp in self._staged.items():
+            os.replace(tmp, path)
+        self._staged.clear()
+        for folder in folders:
+            _fsync_folder(folder)
+
+    def discard(self) -> None:
+        for tmp in self._staged.values():
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+        self._staged.clear()
+
+
+def _libc_syncfs():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).syncfs
+    except (OSError, AttributeError):
+        return None
+
+
+_SYNCFS = _libc_syncfs()
+
+
+def _syncfs(folder: Path) -> bool:
+    """Flush every dirty page of ``folder``'s file system (one call); False where unsupported."""
+    if _SYNCFS is None:
+        return False
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        return _SYNCFS(fd) == 0
+    finally:
+        os.close(fd)
+
+
+def _fsync_folder(folder: Path) -> None:
+    if os.name != "posix":
+        return  # folders cannot be opened for fsync on Windows; the renames are journaled there
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def read_text(path) -> str:
@@ -158,15 +267,21 @@ def read_bin(path, columns: int) -> np.ndarray:
     return points
 
 
-def write_bin(path, array: np.ndarray) -> None:
-    """Write a point cloud as little-endian float32, row-major (refuses NaN/inf and non-2D input)."""
+def bin_bytes(array: np.ndarray, path="") -> bytes:
+    """A point cloud as the bytes of a ``.bin``: little-endian float32, row-major (refuses NaN/inf
+    and non-2D input; ``path`` only names the file in the error)."""
     a = np.asarray(array)
     if a.ndim != 2:
         raise ValueError(f"{path}: point array must be 2-D (N, C), got shape {a.shape}")
     a = np.ascontiguousarray(a, dtype="<f4")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{path}: refusing to write NaN or inf values")
-    atomic_write(path, a.tobytes())
+    return a.tobytes()
+
+
+def write_bin(path, array: np.ndarray) -> None:
+    """Write a point cloud as little-endian float32, row-major (refuses NaN/inf and non-2D input)."""
+    atomic_write(path, bin_bytes(array, path))
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,7 +330,12 @@ def read_calib(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_calib(path, T_camera_sensor: np.ndarray, P2: np.ndarray, flavour: str = "radar") -> None:
-    """Write the 7-line KITTI calib file the devkit parses by line position.
+    """Write the 7-line KITTI calib file the devkit parses by line position (:func:`calib_text`)."""
+    atomic_write(path, calib_text(T_camera_sensor, P2, flavour, path))
+
+
+def calib_text(T_camera_sensor: np.ndarray, P2: np.ndarray, flavour: str = "radar", path="") -> str:
+    """The 7-line KITTI calib file the devkit parses by line position.
 
     P0..P3 all hold ``P2`` and ``R0_rect`` is the identity, as in every real VoD file. The two
     real byte layouts are available: ``flavour="radar"`` (numbers as ``repr``, last line
@@ -239,7 +359,7 @@ def write_calib(path, T_camera_sensor: np.ndarray, P2: np.ndarray, flavour: str 
     lines.append("R0_rect: " + " ".join(map(_fmt, np.eye(3).ravel())))
     lines.append("Tr_velo_to_cam: " + " ".join(map(fmt_tr, T[:3].ravel())))
     tail = "Tr_imu_to_velo: \n" if flavour == "radar" else "Tr_imu_to_velo:"
-    atomic_write(path, "\n".join(lines) + "\n" + tail)
+    return "\n".join(lines) + "\n" + tail
 
 
 # --------------------------------------------------------------------------------------------
@@ -282,7 +402,12 @@ def read_pose(path) -> Poses:
 
 
 def write_pose(path, poses: Poses) -> None:
-    """Write the three pose lines exactly as the real files: ``json.dumps`` per line, no final newline."""
+    """Write the three pose lines exactly as the real files (:func:`pose_text`)."""
+    atomic_write(path, pose_text(poses, path))
+
+
+def pose_text(poses: Poses, path="") -> str:
+    """The three pose lines exactly as the real files: ``json.dumps`` per line, no final newline."""
     mats = (poses.T_odom_camera, poses.T_map_camera, poses.T_utm_camera)
     lines = []
     for key, T in zip(POSE_KEYS, mats):
@@ -290,7 +415,7 @@ def write_pose(path, poses: Poses) -> None:
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ValueError(f"{path}: {key} must be a finite (4, 4) matrix")
         lines.append(json.dumps({key: [float(x) for x in T.ravel()]}))
-    atomic_write(path, "\n".join(lines))
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------
@@ -374,8 +499,13 @@ def _fmt_score(s: float) -> str:
 
 
 def write_labels(path, kitti: KittiLabels) -> None:
-    """Write a ``label_2`` file: one line per object, single spaces, a final newline, no blank
-    lines; an empty file when there are no objects."""
+    """Write a ``label_2`` file (:func:`labels_text`)."""
+    atomic_write(path, labels_text(kitti, path))
+
+
+def labels_text(kitti: KittiLabels, path="") -> str:
+    """A ``label_2`` file: one line per object, single spaces, a final newline, no blank lines;
+    empty when there are no objects."""
     k = len(kitti)
     nums = np.column_stack([kitti.alpha, kitti.bbox, kitti.dims, kitti.location, kitti.rotation_y,
                             kitti.score]).astype(np.float64) if k else np.zeros((0, 13))
@@ -389,7 +519,7 @@ def write_labels(path, kitti: KittiLabels) -> None:
         fields = [name, str(int(kitti.track_id[i])), str(int(kitti.occluded[i]))]
         fields += [_fmt(x) for x in nums[i, :12]] + [_fmt_score(nums[i, 12])]
         lines.append(" ".join(fields) + "\n")
-    atomic_write(path, "".join(lines))
+    return "".join(lines)
 
 
 # --------------------------------------------------------------------------------------------

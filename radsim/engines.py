@@ -1,0 +1,244 @@
+"""Engines that run independent work units: in this process, in local worker processes, or on Ray.
+
+::
+
+    with make_engine("local", workers=2) as engine:          # or make_engine("ray", address="auto")
+        for item, result, where in engine.map(fn, items):      # as the units finish, in any order
+            ...
+
+``fn(item)`` is a module-level function (pickled by reference, so every worker, on any machine,
+must have radsim installed) that does one unit of work and returns something small. It must be
+idempotent: Ray runs a unit again when the worker running it dies (and ``radsim generate``'s units
+write their files atomically and skip what is already written, so a second run of a unit gives the
+same bytes). ``where`` names the process or Ray node that ran the unit.
+
+* ``local``: ``workers=1`` runs the units here, one after the other; more workers are spawned
+  processes (:func:`radsim.parallel.spawn_pool`) with a bounded number of units in flight. A
+  worker that dies ends the run with an error; rerunning resumes.
+* ``ray``: one Ray task per unit, at most ``window`` in flight (default two per CPU of the cluster),
+  spread over the nodes, retried up to ``max_retries`` times when its worker process dies or it
+  raises ``OSError`` (a network file system's hiccup); other errors are not retried (they would
+  fail again). ``address="local"`` starts a fresh Ray instance on this machine with ``workers``
+  CPUs and shuts it down at the end; ``"auto"``, ``"HOST:PORT"`` or ``"ray://HOST:PORT"`` join a
+  running cluster (``ray start --head``; see ``docs/scale-out.md``); an already initialised Ray
+  (``ray.init`` in the caller) is used as it is. Ray is an optional dependency, imported only here.
+"""
+from __future__ import annotations
+
+import os
+import socket
+from concurrent.futures import FIRST_COMPLETED, wait
+
+from .parallel import spawn_pool
+
+ENGINES = ("local", "ray")
+RAY_REQUIREMENT = "ray==2.58.0"  # the tested version, as pinned by the `ray` extra in pyproject.toml
+RAY_INSTALL_HINT = f"pip install 'radsim[ray]' (or pip install '{RAY_REQUIREMENT}')"
+LOCAL_OBJECT_STORE_BYTES = 200 * 1024 ** 2  # a fresh local instance: units pass specs of a few MB
+
+
+class EngineError(RuntimeError):
+    """An engine cannot run (Ray missing, cluster unreachable, a worker process died)."""
+
+
+def make_engine(name: str = "local", workers: int = 1, address: str | None = None, **options):
+    """The engine ``name`` (``"local"`` or ``"ray"``); ``address`` only applies to Ray."""
+    if name == "local":
+        if address is not None:
+            raise ValueError("--address only applies to --engine ray")
+        return LocalEngine(workers)
+    if name == "ray":
+        return RayEngine(address=address or "local", workers=workers, **options)
+    raise ValueError(f"unknown engine {name!r}; choose from {', '.join(ENGINES)}")
+
+
+def _where() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+class LocalEngine:
+    """Units in this process (``workers=1``) or in ``workers`` spawned processes."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 1):
+        if int(workers) != workers or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = int(workers)
+        self._pool = None  # spawned on the first map with workers > 1, kept until close()
+
+    def start(self) -> None:
+        """Spawn the worker processes now (they import radsim meanwhile, ~0.5 s) rather than on
+        the first :meth:`map`."""
+        if self.workers > 1 and self._pool is None:
+            self._pool = spawn_pool(self.workers)
+            for _ in range(self.workers):  # the pool spawns a process per task while none is idle
+                self._pool.submit(os.getpid)
+
+    @property
+    def slots(self) -> int:
+        """Units that run at the same time."""
+        return self.workers
+
+    def versions(self) -> dict:
+        return {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def map(self, fn, items, window: int | None = None):
+        """Yield ``(item, fn(item), where)`` for every item, as the units finish."""
+        items = list(items)
+        if self.workers == 1 or (len(items) <= 1 and self._pool is None):
+            for item in items:
+                yield item, fn(item), _where()
+            return
+        from concurrent.futures.process import BrokenProcessPool
+
+        window = max(1, window or 2 * self.workers)
+        self.start()
+        pool = self._pool
+        try:
+            todo, pending = iter(items), {}
+            while True:
+                for item in _take(todo, window - len(pending)):
+                    pending[pool.submit(_call_here, fn, item)] = item
+                if not pending:
+                    return
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    item = pending.pop(future)
+                    try:
+                        result, where = future.result()
+                    except BrokenProcessPool:
+                        raise EngineError("a worker process died (killed, or out of memory); "
+                                          "run the same command again to resume") from None
+                    yield item, result, where
+        except BaseException:
+            self.close()  # Ctrl-C or an error: cancel what has not started, let running units finish
+            raise
+
+
+def _take(iterator, n: int) -> list:
+    """Up to ``n`` next items of ``iterator``."""
+    out = []
+    for _ in range(max(0, n)):
+        try:
+            out.append(next(iterator))
+        except StopIteration:
+            break
+    return out
+
+
+def _call_here(fn, item):
+    return fn(item), _where()
+
+
+def _call_on_ray(fn, item):
+    import ray
+
+    return fn(item), ray.get_runtime_context().get_node_id()
+
+
+class RayEngine:
+    """One Ray task per unit (see the module docstring)."""
+
+    name = "ray"
+
+    def __init__(self, address: str = "local", workers: int | None = None, max_retries: int = 3,
+                 object_store_bytes: int = LOCAL_OBJECT_STORE_BYTES):
+        if workers is not None and (int(workers) != workers or workers < 1):
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        if not isinstance(address, str) or not address:
+            raise ValueError(f"--address must be 'local', 'auto', HOST:PORT or ray://HOST:PORT, got {address!r}")
+        if int(max_retries) != max_retries or max_retries < 0:
+            raise ValueError(f"max_retries must be an integer >= 0, got {max_retries!r}")
+        self.address, self.workers, self.max_retries = address, workers, int(max_retries)
+        self.object_store_bytes = int(object_store_bytes)
+        self._ray = None
+        self._started = False  # True when this engine started (and so shuts down) Ray
+
+    # --- connection -------------------------------------------------------------------------
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def connect(self):
+        if self._ray is not None:
+            return self._ray
+        try:
+            import ray
+        except ImportError:
+            raise EngineError(f"--engine ray needs Ray, which is not installed: {RAY_INSTALL_HINT}") from None
+        if not ray.is_initialized():
+            kwargs = dict(address=self.address, include_dashboard=False, log_to_driver=False,
+                          logging_level="warning")
+            if self.address == "local":  # a fresh instance: ours to size
+                os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+                kwargs.update(num_cpus=self.workers or os.cpu_count() or 1,
+                              object_store_memory=self.object_store_bytes)
+            elif self.address.startswith("ray://"):
+                kwargs = dict(address=self.address, logging_level="warning")  # Ray Client takes no more
+            try:
+                ray.init(**kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as e:
+                raise EngineError(f"--address {self.address}: cannot start or reach Ray ({e})") from None
+            self._started = True
+        self._ray = ray
+        return ray
+
+    def start(self) -> None:
+        self.connect()
+
+    def close(self) -> None:
+        if self._started and self._ray is not None:
+            self._ray.shutdown()
+        self._ray, self._started = None, False
+
+    @property
+    def slots(self) -> int:
+        ray = self.connect()
+        return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+    def versions(self) -> dict:
+        return {"ray": self.connect().__version__}
+
+    # --- work -------------------------------------------------------------------------------
+    def map(self, fn, items, window: int | None = None):
+        """Yield ``(item, fn(item), node id)`` for every item, as the tasks finish."""
+        ray = self.connect()
+        remote = ray.remote(_call_on_ray).options(max_retries=self.max_retries, retry_exceptions=[OSError],
+                                                  scheduling_strategy="SPREAD")
+        window = max(1, window or 2 * self.slots)
+        todo, pending = iter(list(items)), {}
+        try:
+            while True:
+                for item in _take(todo, window - len(pending)):
+                    pending[remote.remote(fn, item)] = item
+                if not pending:
+                    return
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    item = pending.pop(ref)
+                    try:
+                        result, where = ray.get(ref)
+                    except ray.exceptions.RayTaskError as e:
+                        raise e.as_instanceof_cause() from None  # the unit's own error, e.g. ValueError
+                    except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as e:
+                        raise EngineError(f"a Ray task failed after {self.max_retries} retries ({type(e).__name__}); "
+                                          "run the same command again to resume") from None
+                    yield item, result, where
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
