@@ -240,5 +240,7 @@ class RayEngine:
                                           "run the same command again to resume") from None
                     yield item, result, where
         finally:
-            for ref in pending:
+            for ref in pending:  # stopped early (Ctrl-C, an error): kill the units still running
                 ray.cancel(ref, force=True)
+            if pending:  # and wait until they are gone, so that nothing writes behind the caller's back
+                ray.wait(list(pending), num_returns=len(pending), timeout=30)

@@ -83,19 +83,26 @@ def frame_id(number: int) -> str:
     return f"{number:05d}"
 
 
-def frame_files(out: Path, fid: str, lidar: bool) -> list[Path]:
-    """Every file that frame ``fid`` owns: radar scan, radar calib, lidar calib, pose, labels,
-    truth, (lidar scan,) then the stacked clouds of :data:`STACKS`."""
-    lid, rad = out / "lidar" / "training", out / "radar" / "training"
-    files = [rad / "velodyne" / f"{fid}.bin", rad / "calib" / f"{fid}.txt", lid / "calib" / f"{fid}.txt",
-             lid / "pose" / f"{fid}.json", lid / "label_2" / f"{fid}.txt", out / "ground_truth" / f"{fid}.npz"]
+def frame_folders(out, lidar: bool) -> list[tuple[str, str]]:
+    """``(folder, suffix)`` of every file a frame owns, in :func:`frame_files` order."""
+    lid, rad = os.path.join(out, "lidar", "training"), os.path.join(out, "radar", "training")
+    folders = [(os.path.join(rad, "velodyne"), ".bin"), (os.path.join(rad, "calib"), ".txt"),
+               (os.path.join(lid, "calib"), ".txt"), (os.path.join(lid, "pose"), ".json"),
+               (os.path.join(lid, "label_2"), ".txt"), (os.path.join(out, "ground_truth"), ".npz")]
     if lidar:
-        files.append(lid / "velodyne" / f"{fid}.bin")
-    return files + [stacked_file(out, n, fid) for n in STACKS]
+        folders.append((os.path.join(lid, "velodyne"), ".bin"))
+    return folders + [(os.path.join(out, f"radar_{n}frames", "training", "velodyne"), ".bin") for n in STACKS]
+
+
+def frame_files(out, fid: str, lidar: bool) -> list[str]:
+    """Every file that frame ``fid`` owns: radar scan, radar calib, lidar calib, pose, labels,
+    truth, (lidar scan,) then the stacked clouds of :data:`STACKS` (paths as strings: a dataset has
+    hundreds of thousands)."""
+    return [os.path.join(folder, fid + suffix) for folder, suffix in frame_folders(out, lidar)]
 
 
 def stacked_file(out: Path, n: int, fid: str) -> Path:
-    return out / f"radar_{n}frames" / "training" / "velodyne" / f"{fid}.bin"
+    return Path(out) / f"radar_{n}frames" / "training" / "velodyne" / f"{fid}.bin"
 
 
 def split_sequences(n_sequences: int, fractions=DEFAULT_SPLIT) -> list[str]:
@@ -217,11 +224,10 @@ def _remove_stale_temp_files(out: Path) -> int:
     return n
 
 
-def _existing_names(out: Path, lidar: bool) -> dict[Path, set[str]]:
+def _existing_names(out: Path, lidar: bool) -> dict[str, set[str]]:
     """The file names in each folder a frame writes to (one listing per folder, not a stat per file)."""
-    folders = {p.parent for p in frame_files(out, frame_id(0), lidar)}
     names = {}
-    for folder in folders:
+    for folder, _ in frame_folders(out, lidar):
         try:
             names[folder] = {e.name for e in os.scandir(folder)}
         except FileNotFoundError:
@@ -264,6 +270,7 @@ def plan_units(out: Path, meta: dict, specs: list, spec: dict, slots: int, chunk
     if chunk is None:
         chunk = total if slots <= 1 else max(MIN_UNIT_FRAMES, math.ceil(total / (UNITS_PER_SLOT * slots)))
     names = _existing_names(out, spec["lidar"])
+    folders = frame_folders(out, spec["lidar"])
     units = []
     for s, sequence_spec_ in zip(meta["sequences"], specs):
         n = s["frames"]
@@ -271,16 +278,16 @@ def plan_units(out: Path, meta: dict, specs: list, spec: dict, slots: int, chunk
         bounds = [round(k * n / pieces) for k in range(pieces + 1)]  # nearly equal chunks
         key = json.dumps({**meta["generator"], "sequence": s["sequence"]}, sort_keys=True)
         for a, b in zip(bounds, bounds[1:]):
-            done = all(p.name in names[p.parent] for j in range(a, b)
-                       for p in frame_files(out, frame_id(s["first_frame"] + j), spec["lidar"]))
+            done = all(frame_id(s["first_frame"] + j) + suffix in names[folder]
+                       for j in range(a, b) for folder, suffix in folders)
             if not done:
                 units.append(WorkUnit(str(out.resolve()), s["sequence"], a, b, s["first_frame"], spec["lidar"],
                                       sequence_spec_, key))
     return units
 
 
-def _frame_done(out: Path, number: int, lidar: bool) -> bool:
-    return all(p.exists() for p in frame_files(out, frame_id(number), lidar))
+def _frame_done(folders: list[tuple[str, str]], fid: str) -> bool:
+    return all(os.path.exists(os.path.join(folder, fid + suffix)) for folder, suffix in folders)
 
 
 def _calib_as_read(T: np.ndarray) -> np.ndarray:
@@ -322,8 +329,8 @@ def write_unit(unit: WorkUnit) -> UnitResult:
     every engine; idempotent: run again, it writes what is missing, with the same bytes)."""
     from ..parallel import cached_simulator
 
-    out = Path(unit.out)
-    todo = [j for j in range(unit.start, unit.stop) if not _frame_done(out, unit.first_frame + j, unit.lidar)]
+    folders = frame_folders(unit.out, unit.lidar)
+    todo = [j for j in range(unit.start, unit.stop) if not _frame_done(folders, frame_id(unit.first_frame + j))]
     if not todo:
         return UnitResult(unit.sequence, unit.start, unit.stop, 0)
     sim = cached_simulator(unit.spec, unit.key)
@@ -348,7 +355,7 @@ def write_unit(unit: WorkUnit) -> UnitResult:
             history.append((j, np.ascontiguousarray(radar, "<f4"), _calib_as_read(calib.T_camera_radar),
                             np.asarray(poses.T_odom_camera, np.float64)))
             if j in wanted:
-                _stage_frame(staged, out, unit, sim, frame, history, calib_texts)
+                _stage_frame(staged, folders, unit, sim, frame, history, calib_texts)
                 if time.monotonic() - last_commit > COMMIT_SECONDS:
                     staged.commit()
                     last_commit = time.monotonic()
@@ -359,10 +366,11 @@ def write_unit(unit: WorkUnit) -> UnitResult:
     return UnitResult(unit.sequence, unit.start, unit.stop, len(todo))
 
 
-def _stage_frame(staged, out: Path, unit: WorkUnit, sim, frame, history, calib_texts: dict) -> None:
+def _stage_frame(staged, folders, unit: WorkUnit, sim, frame, history, calib_texts: dict) -> None:
     """Every file of one frame, staged (see :class:`~radsim.datasets.vod_files.StagedFiles`)."""
     obs = frame.observation
-    files = frame_files(out, frame_id(unit.first_frame + frame.observation.index), unit.lidar)
+    fid = frame_id(unit.first_frame + obs.index)
+    files = [os.path.join(folder, fid + suffix) for folder, suffix in folders]
     calib = obs.calib
 
     def calib_text(T):  # the same for every frame of a rig: printed once per unit
@@ -443,7 +451,10 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     finally:
         if own:
             runner.close()
-    _remove_stale_temp_files(out)  # those of a unit attempt that died (Ray ran it again)
+        if (out / "radsim.json").is_file():
+            # no unit runs any more (the engines wait for, or kill, theirs): the temporary files
+            # of a unit that died (and ran again) or was stopped by Ctrl-C can go
+            _remove_stale_temp_files(out)
     return meta
 
 

@@ -9,13 +9,19 @@ frame, holding every field of :class:`radsim.frame.Truth` under the same name, w
 is the layout version.
 
 The zip is written by hand with a fixed member date and order, so the same truth always gives the
-same bytes (``np.savez`` stamps the current time into the zip).
+same bytes (``np.savez`` stamps the current time into the zip). Its layout is exactly what Python's
+``zipfile`` writes for deflated members opened with ``force_zip64=True`` on a seekable stream
+(a zip64 extra field in each local header, none in the central directory): built directly with
+``struct`` and one ``zlib`` call per member, about twice as fast, which matters at one sidecar per
+generated frame (tests/test_vod_files.py compares the two byte for byte).
 """
 from __future__ import annotations
 
 import dataclasses
 import io
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -58,14 +64,53 @@ def save_truth(path, truth: Truth) -> None:
     atomic_write(path, truth_bytes(truth))
 
 
+# the zip records (APPNOTE 4.3.7, 4.3.12, 4.3.16, 4.5.3) as zipfile packs them
+_LOCAL = struct.Struct("<4s2B4HL2L2H")
+_CENTRAL = struct.Struct("<4s4B4HL2L5H2L")
+_END = struct.Struct("<4s4H2LH")
+_ZIP64_EXTRA = struct.Struct("<HHQQ")
+_ZIP64_VERSION, _UNIX, _DEFLATED = 45, 3, 8
+_DOSDATE = (_ZIP_DATE[0] - 1980) << 9 | _ZIP_DATE[1] << 5 | _ZIP_DATE[2]
+_DOSTIME = _ZIP_DATE[3] << 11 | _ZIP_DATE[4] << 5 | _ZIP_DATE[5] // 2
+_MODE = 0o644 << 16  # external attributes: -rw-r--r--
+
+
+def _npy(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, arr, allow_pickle=False)
+    return buf.getvalue()
+
+
 def truth_bytes(truth: Truth) -> bytes:
     """The sidecar's bytes: a deflated zip of ``.npy`` members; same truth, same bytes."""
+    parts, central, offset = [], [], 0
+    for name, arr in truth_to_arrays(truth).items():
+        raw = _npy(arr)
+        data = zlib.compress(raw, zlib.Z_DEFAULT_COMPRESSION, -15)  # raw deflate, as zipfile's compressor
+        crc = zlib.crc32(raw)
+        fname = (name + ".npy").encode("ascii")
+        local = _LOCAL.pack(b"PK\x03\x04", _ZIP64_VERSION, 0, 0, _DEFLATED, _DOSTIME, _DOSDATE, crc,
+                            0xFFFFFFFF, 0xFFFFFFFF, len(fname), _ZIP64_EXTRA.size)
+        parts += [local, fname, _ZIP64_EXTRA.pack(1, 16, len(raw), len(data)), data]
+        central += [_CENTRAL.pack(b"PK\x01\x02", _ZIP64_VERSION, _UNIX, _ZIP64_VERSION, 0, 0, _DEFLATED,
+                                  _DOSTIME, _DOSDATE, crc, len(data), len(raw), len(fname), 0, 0, 0, 0,
+                                  _MODE, offset), fname]
+        offset += len(local) + len(fname) + _ZIP64_EXTRA.size + len(data)
+    size = sum(map(len, central))
+    if offset + size > 0xFFFFFFFF:  # never for a frame's truth (kilobytes): refuse rather than write zip64 records
+        raise ValueError("truth sidecar over 4 GiB")
+    end = _END.pack(b"PK\x05\x06", 0, 0, len(central) // 2, len(central) // 2, size, offset, 0)
+    return b"".join(parts + central + [end])
+
+
+def truth_bytes_zipfile(truth: Truth) -> bytes:
+    """The same bytes through Python's ``zipfile`` (the reference :func:`truth_bytes` is tested against)."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
         for name, arr in truth_to_arrays(truth).items():
             info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
+            info.external_attr = _MODE
             with zf.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, arr, allow_pickle=False)
     return buf.getvalue()

@@ -98,7 +98,7 @@ class StagedFiles:
     1. makes the staged bytes durable: one ``syncfs`` of their file system (Linux), else an
        ``fsync`` per staged file;
     2. renames each temporary file over its path (``os.replace``, atomic);
-    3. ``fsync``s each folder, so that the renames are durable too.
+    3. makes the renames durable too: a second ``syncfs``, else an ``fsync`` per folder.
 
     The data is on disk before any name points at it, so neither a killed process nor a power
     loss can leave a partial file under a final name: a file is there whole or not at all (plus,
@@ -108,20 +108,21 @@ class StagedFiles:
 
     def __init__(self):
         self._token = os.urandom(6).hex()  # per batch: two attempts at the same file never collide
-        self._staged: dict[Path, Path] = {}  # final path -> temporary path
+        self._staged: dict[str, str] = {}  # final path -> temporary path
 
     def __len__(self) -> int:
         return len(self._staged)
 
     def stage(self, path, data: bytes | str) -> None:
-        path = Path(path)
+        path = os.fspath(path)
         if isinstance(data, str):
             data = data.encode("utf-8")
-        tmp = path.with_name(f".{path.name}.{self._token}{TEMP_SUFFIX}")
+        folder, name = os.path.split(path)
+        tmp = os.path.join(folder, f".{name}.{self._token}{TEMP_SUFFIX}")
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         except FileNotFoundError:
-            path.parent.mkdir(parents=True, exist_ok=True)
+            os.makedirs(folder, exist_ok=True)
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
             os.fchmod(fd, 0o644)  # as atomic_write: datasets are meant to be shared, whatever the umask
@@ -135,7 +136,7 @@ class StagedFiles:
     def commit(self) -> None:
         if not self._staged:
             return
-        folders = sorted({p.parent for p in self._staged})
+        folders = sorted({os.path.dirname(p) for p in self._staged})
         if not _syncfs(folders[0]):
             for tmp in self._staged.values():
                 fd = os.open(tmp, os.O_RDONLY)
@@ -146,8 +147,9 @@ class StagedFiles:
         for path, tmp in self._staged.items():
             os.replace(tmp, path)
         self._staged.clear()
-        for folder in folders:
-            _fsync_folder(folder)
+        if not _syncfs(folders[0]):  # one journal commit for all the renames
+            for folder in folders:
+                _fsync_folder(folder)
 
     def discard(self) -> None:
         for tmp in self._staged.values():
@@ -170,7 +172,7 @@ def _libc_syncfs():
 _SYNCFS = _libc_syncfs()
 
 
-def _syncfs(folder: Path) -> bool:
+def _syncfs(folder) -> bool:
     """Flush every dirty page of ``folder``'s file system (one call); False where unsupported."""
     if _SYNCFS is None:
         return False
@@ -181,7 +183,7 @@ def _syncfs(folder: Path) -> bool:
         os.close(fd)
 
 
-def _fsync_folder(folder: Path) -> None:
+def _fsync_folder(folder) -> None:
     if os.name != "posix":
         return  # folders cannot be opened for fsync on Windows; the renames are journaled there
     fd = os.open(folder, os.O_RDONLY)
