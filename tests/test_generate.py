@@ -4,6 +4,7 @@ the VoD pose chain (in memory, equal to reading the files back), exact chain wit
 folders radsim did not write are refused."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -360,3 +361,24 @@ def test_devkit_parsers_read_the_written_files(small):
         label, _, _, _, _, _, _, _, h, w, l, x, y, z, rot, score = line.split()
         assert label in VOD_CLASSES and float(score) == 1.0
         assert min(float(h), float(w), float(l)) > 0 and np.isfinite([float(v) for v in (x, y, z, rot)]).all()
+
+
+def test_truth_sidecar_bytes_equal_zipfiles(small):
+    """The sidecar is packed by hand for speed: the same bytes as Python's zipfile writes, and
+    np.load reads it back exactly (radar-only and lidar frames, an empty object list)."""
+    from radsim.datasets import truth_io
+
+    out, meta = small
+    sim = _sim(meta, 0)
+    truths = [sim.frame(j).truth for j in (0, 3)]
+    truths.append(dataclasses.replace(truths[0], objects=truth_io.ObjectStates(
+        **{f.name: getattr(truths[0].objects, f.name)[:0] for f in dataclasses.fields(truth_io.ObjectStates)})))
+    for truth in truths:
+        raw = truth_io.truth_bytes(truth)
+        assert raw == truth_io.truth_bytes_zipfile(truth)
+        path = out.parent / "t.npz"
+        path.write_bytes(raw)
+        back = truth_io.load_truth(path)
+        np.testing.assert_array_equal(back.radar_true_xyz, truth.radar_true_xyz)
+        np.testing.assert_array_equal(back.lidar_point_time, truth.lidar_point_time)
+        assert len(back.objects.track_id) == len(truth.objects.track_id)

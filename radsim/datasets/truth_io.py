@@ -13,7 +13,7 @@ same bytes (``np.savez`` stamps the current time into the zip). Its layout is ex
 ``zipfile`` writes for deflated members opened with ``force_zip64=True`` on a seekable stream
 (a zip64 extra field in each local header, none in the central directory): built directly with
 ``struct`` and one ``zlib`` call per member, about twice as fast, which matters at one sidecar per
-generated frame (tests/test_vod_files.py compares the two byte for byte).
+generated frame (tests/test_generate.py compares the two byte for byte).
 """
 from __future__ import annotations
 
