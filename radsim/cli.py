@@ -17,6 +17,7 @@ COMMANDS = {
     "score-ego": ("accumulate.ego.score", "score ego-motion estimators against exact truth"),
     "score-accumulation": ("accumulate.scoring", "score N-scan accumulation (ego x dynamic correction)"),
     "accumulate": ("accumulate.export", "write an accumulated radar_Nframes-style tree"),
+    "sweep": ("accumulate.sweep", "score a grid of scenarios x seeds x parameters x methods (local or Ray)"),
     "train-detector": ("accumulate.detection.cli_train", "train PointPillars on radar point clouds"),
     "detect": ("accumulate.detection.cli_detect", "run a trained detector and write KITTI/VoD predictions"),
     "evaluate-detections": ("accumulate.detection.cli_evaluate", "VoD-protocol 3D/BEV AP of prediction files"),
