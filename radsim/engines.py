@@ -154,14 +154,17 @@ class RayEngine:
     name = "ray"
 
     def __init__(self, address: str = "local", workers: int | None = None, max_retries: int = 3,
-                 object_store_bytes: int = LOCAL_OBJECT_STORE_BYTES):
+                 window: int | None = None, object_store_bytes: int = LOCAL_OBJECT_STORE_BYTES):
         if workers is not None and (int(workers) != workers or workers < 1):
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         if not isinstance(address, str) or not address:
             raise ValueError(f"--address must be 'local', 'auto', HOST:PORT or ray://HOST:PORT, got {address!r}")
         if int(max_retries) != max_retries or max_retries < 0:
             raise ValueError(f"max_retries must be an integer >= 0, got {max_retries!r}")
+        if window is not None and (int(window) != window or window < 1):
+            raise ValueError(f"window must be a positive integer, got {window!r}")
         self.address, self.workers, self.max_retries = address, workers, int(max_retries)
+        self.window = window  # tasks in flight (default: two per CPU of the cluster)
         self.object_store_bytes = int(object_store_bytes)
         self._ray = None
         self._started = False  # True when this engine started (and so shuts down) Ray
@@ -220,7 +223,7 @@ class RayEngine:
         ray = self.connect()
         remote = ray.remote(_call_on_ray).options(max_retries=self.max_retries, retry_exceptions=[OSError],
                                                   scheduling_strategy="SPREAD")
-        window = max(1, window or 2 * self.slots)
+        window = max(1, window or self.window or 2 * self.slots)
         todo, pending = iter(list(items)), {}
         try:
             while True:
