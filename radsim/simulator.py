@@ -208,8 +208,8 @@ class Simulator:
         With ``workers > 1`` they are simulated in that many spawned worker processes, a block of
         ``STATE_BLOCK`` consecutive frames per task, and yielded in order: the same frames, byte
         for byte, as :meth:`frame` gives (a frame depends only on seed, sequence and index). Each
-        worker builds its own copy of this simulator from its scenario and arguments (about half
-        a second: worth it for hundreds of frames). See :mod:`radsim.parallel`.
+        worker makes its own copy of this simulator from :attr:`spec` (about half a second with
+        the worker's start: worth it for hundreds of frames). See :mod:`radsim.parallel`.
         """
         indices = range(self.n_frames) if indices is None else list(indices)
         for j in indices:

@@ -14,7 +14,7 @@ from radsim.geometry import apply_T, inv_T
 from radsim.parallel import frames_in_workers
 from radsim.raycast import TriangleScene, make_caster
 from radsim.scenario import make_scenario
-from radsim.simulator import STATE_BLOCK
+from radsim.simulator import STATE_BLOCK, SimulatorSpec
 
 EXACT = dict(radar="ideal", odometry="none")
 
@@ -206,6 +206,44 @@ def test_frames_from_worker_processes_are_the_same_bytes():
         next(sim.frames([len(sim)], workers=2))
     with pytest.raises(ValueError, match="workers"):
         next(sim.frames(workers=0))
+
+
+def test_simulator_spec_is_picklable_and_makes_the_same_simulator():
+    """A SimulatorSpec crosses process boundaries (pickle) and makes the simulator it describes;
+    ``sim.spec`` carries the built scene, so making it again skips building it."""
+    import pickle
+
+    spec = SimulatorSpec("straight", seed=2, sequence=1, frames=6, lidar=False)
+    assert pickle.loads(pickle.dumps(spec)) == spec
+    assert spec.replace(seed=3) != spec and spec.replace(seed=3).options["seed"] == 3
+    sim = spec.make()
+    again = pickle.loads(pickle.dumps(sim.spec)).make()
+    assert sim.spec.scenario is sim.scenario  # the built scenario, not the preset name
+    for j in (0, 5):
+        assert again.frame(j).radar.tobytes() == sim.frame(j).radar.tobytes()
+        assert again.frame(j).poses.T_odom_camera.tobytes() == sim.frame(j).poses.T_odom_camera.tobytes()
+    assert repr(spec) == "SimulatorSpec('straight', seed=2, sequence=1, frames=6, lidar=False)"
+
+
+def test_radar_and_poses_alone_equal_the_frame():
+    """What the generator recomputes for the stacks of a chunk's first frames: the same numbers."""
+    sim = Simulator("urban", seed=3, frames=40, lidar=False)
+    for j in (33, 2, 17):  # out of order, across state blocks
+        radar, poses = Simulator("urban", seed=3, frames=40, lidar=False).radar_and_poses(j)
+        f = sim.frame(j)
+        assert radar.tobytes() == f.radar.tobytes()
+        assert poses.T_odom_camera.tobytes() == f.poses.T_odom_camera.tobytes()
+
+
+def test_parallel_does_not_import_the_simulator():
+    """One direction only (simulator -> parallel): specs arrive pickled and make their simulator."""
+    import ast
+    import radsim.parallel
+
+    tree = ast.parse(open(radsim.parallel.__file__).read())
+    names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    names += [("." * n.level) + (n.module or "") for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    assert not [m for m in names if m.endswith("simulator")], names
 
 
 def test_timing_capture_near_delivery():
