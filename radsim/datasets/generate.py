@@ -133,11 +133,19 @@ def sequence_spec(spec: dict, sequence: int):
                          lidar=spec["lidar"], **spec["options"])
 
 
+def _unit_key(generator: dict, sequence: int) -> str:
+    """Names one sequence's simulator in a worker's cache: the dataset's arguments and the sequence."""
+    keys = ("scenario", "sequences", "frames", "seed", "lidar", "gap", "split", "options")
+    return json.dumps({**{k: generator[k] for k in keys}, "sequence": sequence}, sort_keys=True)
+
+
 def _describe_sequence(task) -> tuple[dict, object]:
     """``(radsim.json entry, SimulatorSpec with its scene built)`` of one sequence (a unit of the
-    engine's first pass)."""
+    engine's first pass). The simulator stays in this worker's cache for a unit of the sequence."""
+    from ..parallel import cached_simulator
+
     spec, sequence, split = task
-    sim = sequence_spec(spec, sequence).make()
+    sim = cached_simulator(sequence_spec(spec, sequence), _unit_key(spec, sequence))
     first = sequence * (spec["frames"] + spec["gap"])
     entry = {
         "sequence": sequence, "split": split, "first_frame": first, "last_frame": first + len(sim) - 1,
@@ -276,7 +284,7 @@ def plan_units(out: Path, meta: dict, specs: list, spec: dict, slots: int, chunk
         n = s["frames"]
         pieces = max(1, math.ceil(n / chunk))
         bounds = [round(k * n / pieces) for k in range(pieces + 1)]  # nearly equal chunks
-        key = json.dumps({**meta["generator"], "sequence": s["sequence"]}, sort_keys=True)
+        key = _unit_key(meta["generator"], s["sequence"])
         for a, b in zip(bounds, bounds[1:]):
             done = all(frame_id(s["first_frame"] + j) + suffix in names[folder]
                        for j in range(a, b) for folder, suffix in folders)
@@ -412,6 +420,7 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     from tqdm import tqdm
 
     from ..engines import make_engine
+    from ..parallel import clear_simulators
 
     out = check_out(out)
     for name, v, lo in (("sequences", sequences, 1), ("frames", frames, 1), ("workers", workers, 1),
@@ -451,6 +460,7 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     finally:
         if own:
             runner.close()
+        clear_simulators()  # the scenes this process built (one worker) are not kept past the run
         if (out / "radsim.json").is_file():
             # no unit runs any more (the engines wait for, or kill, theirs): the temporary files
             # of a unit that died (and ran again) or was stopped by Ctrl-C can go
