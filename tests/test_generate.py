@@ -25,6 +25,7 @@ from radsim.datasets.vod import VodDataset
 from radsim.datasets.vod_files import VodFormatError
 from radsim.frame import VOD_CLASSES
 from radsim.geometry import inv_T
+from radsim.simulator import Simulator
 
 SMALL = dict(scenario="urban", sequences=2, frames=4, seed=3, gap=2, lidar=True, progress=False)
 RADAR = dict(scenario="urban", sequences=2, frames=4, seed=3, gap=2, lidar=False, progress=False)  # faster
@@ -162,16 +163,32 @@ def test_stacks_made_in_memory_equal_stacks_read_back_from_the_files(small):
                 assert gen.stacked_file(out, n, fid).read_bytes() == vf.bin_bytes(want), (fid, n)
 
 
-def test_workers_and_chunks_give_identical_bytes(small, radar_only, tmp_path):
+class _Forgetful(dict):
+    """A process memory of the last unit's scans that keeps nothing: every unit recomputes them."""
+
+    def __setitem__(self, key, value):
+        pass
+
+
+def test_workers_and_chunks_give_identical_bytes(small, radar_only, tmp_path, monkeypatch):
     """Two worker processes, and units of 1 or 3 frames (whose stacks need the scans of the unit
-    before, recomputed radar-only), write the very same tree."""
+    before: recomputed radar-only, or kept from the unit this process wrote before), write the
+    very same tree."""
     out, _ = small
     other = tmp_path / "w2"
     gen.generate(other, **SMALL, workers=2, chunk=3)
     assert tree_bytes(other) == tree_bytes(out)
+    other = tmp_path / "c3"
+    gen.generate(other, **RADAR, chunk=3)  # the second unit continues the first in this process
+    assert tree_bytes(other) == tree_bytes(radar_only)
+    recomputed = []
+    monkeypatch.setattr(gen, "_LAST_SCANS", _Forgetful())
+    real = Simulator.radar_and_poses
+    monkeypatch.setattr(Simulator, "radar_and_poses", lambda sim, j: recomputed.append(j) or real(sim, j))
     other = tmp_path / "c1"
     gen.generate(other, **RADAR, chunk=1)
     assert tree_bytes(other) == tree_bytes(radar_only)
+    assert sorted(recomputed) == sorted([i for j in range(4) for i in range(max(0, j - 4), j)] * 2)  # 2 sequences
 
 
 def test_units_cover_the_frames_in_chunks(tmp_path):

@@ -344,6 +344,7 @@ def write_unit(unit: WorkUnit) -> UnitResult:
     sim = cached_simulator(unit.spec, unit.key)
     wanted = set(todo)
     needed = wanted | {i for j in todo for i in range(max(0, j - HISTORY), j)}  # earlier scans of the stacks
+    known = {h[0]: h for h in _LAST_SCANS.get(unit.key, [])}  # this process's previous unit, if it ended here
     history: list = []  # (index, scan, T_camera_radar, T_odom_camera) of the last frames, oldest first
     calib_texts: dict = {}
     staged = vf.StagedFiles()
@@ -352,6 +353,10 @@ def write_unit(unit: WorkUnit) -> UnitResult:
         for j in range(min(needed), todo[-1] + 1):
             if j not in needed:
                 continue
+            history = [h for h in history if h[0] >= j - HISTORY]
+            if j in known and j not in wanted:  # simulated by this process for the unit before
+                history.append(known[j])
+                continue
             if j in wanted:
                 frame = sim.frame(j)
                 obs = frame.observation
@@ -359,7 +364,6 @@ def write_unit(unit: WorkUnit) -> UnitResult:
             else:  # an earlier scan a stack needs: recomputed, radar only (never read from another unit)
                 radar, poses = sim.radar_and_poses(j)
                 calib = sim.rig.calibration
-            history = [h for h in history if h[0] >= j - HISTORY]
             history.append((j, np.ascontiguousarray(radar, "<f4"), _calib_as_read(calib.T_camera_radar),
                             np.asarray(poses.T_odom_camera, np.float64)))
             if j in wanted:
@@ -371,7 +375,14 @@ def write_unit(unit: WorkUnit) -> UnitResult:
     except BaseException:
         staged.discard()  # Ctrl-C or an error: no temporary file left, no partial file ever shown
         raise
+    _LAST_SCANS.clear()  # only the newest unit's last scans are kept: memory stays flat
+    _LAST_SCANS[unit.key] = history
     return UnitResult(unit.sequence, unit.start, unit.stop, len(todo))
+
+
+# the last scans of the unit this process wrote last (key -> history): when the next unit it gets
+# continues that sequence, its first stacks need not recompute them
+_LAST_SCANS: dict[str, list] = {}
 
 
 def _stage_frame(staged, folders, unit: WorkUnit, sim, frame, history, calib_texts: dict) -> None:
@@ -440,8 +451,10 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     own = isinstance(engine, str)
     runner = make_engine(engine, workers=int(workers), address=address) if own else engine
     try:
-        runner.start()  # workers start (import radsim) while this process checks the options
-        meta, specs = build_meta(spec, runner)
+        runner.start()  # workers start (import radsim, ~0.5 s) meanwhile
+        # the first pass: here for the local engine (it overlaps the workers' start), in tasks on Ray
+        # (a cluster describes thousands of sequences in parallel)
+        meta, specs = build_meta(spec, runner if runner.name == "ray" else None)
         out.mkdir(parents=True, exist_ok=True)
         _write_or_check_meta(out, meta)
         _remove_stale_temp_files(out)
@@ -460,7 +473,8 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     finally:
         if own:
             runner.close()
-        clear_simulators()  # the scenes this process built (one worker) are not kept past the run
+        clear_simulators()  # the scenes this process built are not kept past the run
+        _LAST_SCANS.clear()
         if (out / "radsim.json").is_file():
             # no unit runs any more (the engines wait for, or kill, theirs): the temporary files
             # of a unit that died (and ran again) or was stopped by Ctrl-C can go
