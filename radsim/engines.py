@@ -12,9 +12,9 @@ idempotent: Ray runs a unit again when the worker running it dies (and ``radsim 
 write their files atomically and skip what is already written, so a second run of a unit gives the
 same bytes). ``where`` names the process or Ray node that ran the unit.
 
-* ``local``: ``workers=1`` runs the units here, one after the other; more workers are spawned
-  processes (:func:`radsim.parallel.spawn_pool`) with a bounded number of units in flight. A
-  worker that dies ends the run with an error; rerunning resumes.
+* ``local``: ``workers=1`` runs the units here, one after the other; with more, this process is
+  one of the workers and ``workers - 1`` are spawned (:func:`radsim.parallel.spawn_pool`), each
+  with one unit at a time. A worker that dies ends the run with an error; rerunning resumes.
 * ``ray``: one Ray task per unit, at most ``window`` in flight (default two per CPU of the cluster),
   spread over the nodes, retried up to ``max_retries`` times when its worker process dies or it
   raises ``OSError`` (a network file system's hiccup); other errors are not retried (they would
@@ -26,7 +26,10 @@ same bytes). ``where`` names the process or Ray node that ran the unit.
 from __future__ import annotations
 
 import os
+import queue
 import socket
+import threading
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, wait
 
 from .parallel import spawn_pool
@@ -57,7 +60,13 @@ def _where() -> str:
 
 
 class LocalEngine:
-    """Units in this process (``workers=1``) or in ``workers`` spawned processes."""
+    """Units in this process (``workers=1``), or in this process and ``workers - 1`` spawned ones.
+
+    With ``workers > 1`` the caller is one of the workers: it takes the next unit itself whenever
+    it has no finished unit to report, while a feeder thread keeps each spawned process busy with
+    one unit at a time. So the caller's imports and the scenes it built for the first pass are not
+    wasted, one process fewer has to start, and no unit waits in a queue behind another at the end.
+    """
 
     name = "local"
 
@@ -65,14 +74,14 @@ class LocalEngine:
         if int(workers) != workers or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         self.workers = int(workers)
-        self._pool = None  # spawned on the first map with workers > 1, kept until close()
+        self._pool = None  # the workers - 1 spawned processes, from start() to close()
 
     def start(self) -> None:
-        """Spawn the worker processes now (they import radsim meanwhile, ~0.5 s) rather than on
-        the first :meth:`map`."""
+        """Spawn the other worker processes now (they import radsim meanwhile, ~0.5 s) rather
+        than on the first :meth:`map`."""
         if self.workers > 1 and self._pool is None:
-            self._pool = spawn_pool(self.workers)
-            for _ in range(self.workers):  # the pool spawns a process per task while none is idle
+            self._pool = spawn_pool(self.workers - 1)
+            for _ in range(self.workers - 1):  # the pool spawns a process per task while none is idle
                 self._pool.submit(os.getpid)
 
     @property
@@ -95,36 +104,86 @@ class LocalEngine:
             self._pool = None
 
     def map(self, fn, items, window: int | None = None):
-        """Yield ``(item, fn(item), where)`` for every item, as the units finish."""
-        items = list(items)
-        if self.workers == 1 or (len(items) <= 1 and self._pool is None):
-            for item in items:
+        """Yield ``(item, fn(item), where)`` for every item, as the units finish (``window`` is
+        not used: each spawned process has one unit at a time)."""
+        items = deque(items)
+        if self.workers == 1 or len(items) <= 1:
+            while items:
+                item = items.popleft()
                 yield item, fn(item), _where()
             return
-        from concurrent.futures.process import BrokenProcessPool
-
-        window = max(1, window or 2 * self.workers)
         self.start()
-        pool = self._pool
+        lock, stop, finished = threading.Lock(), threading.Event(), queue.SimpleQueue()
+
+        def take():
+            with lock:
+                return items.popleft() if items and not stop.is_set() else None
+
+        def feed():  # keeps every spawned process busy; reports each finished unit to the caller
+            pending = {}
+            try:
+                while True:
+                    while len(pending) < self.workers - 1:
+                        item = take()
+                        if item is None:
+                            break
+                        pending[self._pool.submit(_call_here, fn, item)] = item
+                    if not pending:
+                        return
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        finished.put((pending.pop(future), future))
+            except BaseException as e:  # the pool is broken or shut down: the caller raises it
+                finished.put((None, e))
+            finally:
+                finished.put(None)
+
+        feeder = threading.Thread(target=feed, name="radsim-feeder", daemon=True)
+        feeder.start()
+        feeding = True
         try:
-            todo, pending = iter(items), {}
             while True:
-                for item in _take(todo, window - len(pending)):
-                    pending[pool.submit(_call_here, fn, item)] = item
-                if not pending:
-                    return
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    item = pending.pop(future)
+                while True:  # report everything the other workers have finished so far
                     try:
-                        result, where = future.result()
-                    except BrokenProcessPool:
-                        raise EngineError("a worker process died (killed, or out of memory); "
-                                          "run the same command again to resume") from None
-                    yield item, result, where
+                        got = finished.get_nowait()
+                    except queue.Empty:
+                        break
+                    if got is None:
+                        feeding = False
+                    else:
+                        yield _result(*got)
+                item = take()
+                if item is not None:  # this process's own share
+                    yield item, fn(item), _where()
+                    continue
+                if not feeding:
+                    return
+                got = finished.get()  # nothing left to take: wait for the others' last units
+                if got is None:
+                    feeding = False
+                else:
+                    yield _result(*got)
         except BaseException:
+            stop.set()
             self.close()  # Ctrl-C or an error: cancel what has not started, let running units finish
             raise
+        finally:
+            stop.set()
+            feeder.join()
+
+
+def _result(item, future):
+    from concurrent.futures.process import BrokenProcessPool
+
+    """``(item, result, where)`` of a finished future; ``item`` None: ``future`` is the feeder's error."""
+    try:
+        if item is None:
+            raise future
+        result, where = future.result()
+    except BrokenProcessPool:
+        raise EngineError("a worker process died (killed, or out of memory); "
+                          "run the same command again to resume") from None
+    return item, result, where
 
 
 def _take(iterator, n: int) -> list:

@@ -25,8 +25,8 @@ travels with the unit), simulates its frames in order and writes every file of e
 the stacked clouds included, which it makes in memory from the same numbers the single files
 hold. A chunk's first frames need the last scans before the chunk: the unit recomputes them
 (radar only) rather than read another unit's files, so units are independent and can run
-anywhere. Units run on an engine (:mod:`radsim.engines`): ``local`` (this process, or ``--workers``
-spawned processes) or ``ray`` (one task per unit, on a local Ray instance or a cluster). A frame
+anywhere. Units run on an engine (:mod:`radsim.engines`): ``local`` (this process, and ``--workers`` - 1
+spawned ones) or ``ray`` (one task per unit, on a local Ray instance or a cluster). A frame
 depends only on (seed, sequence, index), so the bytes depend neither on the engine, nor on the
 number of workers, nor on the chunking.
 
