@@ -295,8 +295,9 @@ class RayEngine:
                     item = pending.pop(ref)
                     try:
                         result, where = ray.get(ref)
-                    except ray.exceptions.RayTaskError as e:
-                        raise e.as_instanceof_cause() from None  # the unit's own error, e.g. ValueError
+                    except ray.exceptions.RayTaskError as e:  # the unit's own error, e.g. a ValueError
+                        cause = getattr(e, "cause", None)
+                        raise (cause if isinstance(cause, Exception) else e.as_instanceof_cause()) from None
                     except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as e:
                         raise EngineError(f"a Ray task failed after {self.max_retries} retries ({type(e).__name__}); "
                                           "run the same command again to resume") from None

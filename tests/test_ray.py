@@ -133,6 +133,15 @@ def test_a_two_node_cluster_shares_the_units(ray_local, reference, tmp_path):
         cluster.shutdown()
 
 
+def test_a_units_own_error_reaches_the_command_line_as_one_line(ray_local, tmp_path, capsys):
+    """A bad simulator option fails in the first Ray task; the driver reports that error, not a
+    remote traceback."""
+    rc = cli_main(["generate", "--out", str(tmp_path / "ds"), "--engine", "ray", "--frames", "2", "--no-lidar",
+                   "--option", "radar=nope", "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("radsim generate: ") and "nope" in err[0], err
+
+
 def test_a_missing_ray_is_one_line_saying_how_to_install_it(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed: import ray raises ImportError
     with pytest.raises(EngineError, match=r"needs Ray, which is not installed: pip install 'radsim\[ray\]'"):
