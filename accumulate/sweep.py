@@ -11,8 +11,8 @@ horizons, on this machine's processes or on Ray, resumable per grid cell.
     seeds = [0, 1]
     frames = 40                    # frames per simulated sequence (default 40)
     lidar = false                  # simulate the lidar (em-g-lidar, em-mg-lidar and sCD need it)
-    estimators = ["em-p", "em-vrr", "em-oracle"]   # names score-ego accepts (default: all usable)
-    correctors = ["none", "dyn-gt"]                # names score-accumulation accepts (default: all)
+    estimators = ["em-p", "em-vrr", "em-oracle"]   # what score-ego accepts (default: all usable)
+    correctors = ["none", "dyn-gt"]                # what score-accumulation accepts (default: all)
     scans = [1, 5]                                 # accumulation horizons (default [5])
     pivot = ["rpe_trans_median_m", "dynamic_err_median_m"]   # metrics of results.md
 
@@ -51,12 +51,18 @@ from pathlib import Path
 
 import numpy as np
 
-# The scoring functions and the method names they accept, from where they live today. A pending
-# refactor moves them (accumulate.evaluation.ego / .accumulation): repoint these lines then.
-from .dynamic import CORRECTORS
-from .ego import ESTIMATORS
-from .ego.score import BASELINE, SUMMARY_COLUMNS as EGO_COLUMNS, score_methods
-from .scoring import COLUMNS as ACCUMULATION_COLUMNS, score_accumulation
+# The scoring functions of score-ego / score-accumulation and the resolvers of the method names
+# they accept: from accumulate.evaluation and accumulate.registry (the layout after the registry
+# refactor), else from where they lived before it. The only place this module names them.
+try:
+    from .evaluation.accumulation import COLUMNS as ACCUMULATION_COLUMNS, score_accumulation
+    from .evaluation.ego import BASELINE, SUMMARY_COLUMNS as EGO_COLUMNS, score_methods
+    from .registry import make_corrector, make_estimator
+except ImportError:
+    from .dynamic import make_corrector
+    from .ego import make_estimator
+    from .ego.score import BASELINE, SUMMARY_COLUMNS as EGO_COLUMNS, score_methods
+    from .scoring import COLUMNS as ACCUMULATION_COLUMNS, score_accumulation
 
 EGO_METRICS = tuple(c for c in EGO_COLUMNS if c not in ("method", "ms_per_frame"))
 ACCUMULATION_METRICS = tuple(c for c in ACCUMULATION_COLUMNS
@@ -137,8 +143,16 @@ class Grid:
             if head in ("scenario", "seed", "sequence", "frames", "lidar"):
                 fail(f"parameters.{key}", f"{head!r} has its own key in the sweep config")
             parameters.append((key, tuple(values)))
-        grid = cls(scenarios, seeds, frames, lidar, names("estimators", list(ESTIMATORS) + [BASELINE]),
-                   names("correctors", list(CORRECTORS)), scans, pivot, tuple(parameters))
+        grid = cls(scenarios, seeds, frames, lidar, names("estimators"), names("correctors"), scans, pivot,
+                   tuple(parameters))
+        for key, make, methods in (("estimators", make_estimator, grid.estimators),
+                                   ("correctors", make_corrector, grid.correctors)):
+            for method in methods:  # whatever the scoring functions accept (names, module:Class specs)
+                if method != BASELINE:
+                    try:
+                        make(method)
+                    except (ValueError, TypeError, ImportError, AttributeError) as e:
+                        fail(key, str(e))
         for values in grid.parameter_values():
             try:
                 simulator_options(dict(zip(grid.parameter_names, values)))

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from accumulate import sweep as sw
-from accumulate.ego.score import score_methods
-from accumulate.scoring import score_accumulation
+from accumulate.sweep import score_accumulation, score_methods  # wherever the current layout keeps them
 from radsim.cli import main as cli_main
 from radsim.simulator import Simulator
 
@@ -119,7 +118,8 @@ def test_a_parameter_axis_changes_what_it_should(tmp_path):
 @pytest.mark.parametrize("text, message", [
     ("seeds = [0]", "scenarios: missing"),
     ('scenarios = ["highway"]\nseeds = [0]', "scenarios: unknown 'highway'; choose from"),
-    ('scenarios = ["urban"]\nseeds = [0]\nestimators = ["em-nope"]', "estimators: unknown 'em-nope'"),
+    ('scenarios = ["urban"]\nseeds = [0]\nestimators = ["em-nope"]', "estimators: unknown ego-motion estimator 'em-nope'"),
+    ('scenarios = ["urban"]\nseeds = [0]\ncorrectors = ["dyn-nope"]', "correctors: unknown dynamic corrector 'dyn-nope'"),
     ('scenarios = ["urban"]\nseeds = [0]\nframes = 1', "frames: must be an integer >= 2"),
     ('scenarios = ["urban"]\nseeds = [0]\n[parameters]\n"radar.nope" = [1]', "radar.nope: not a RadarConfig field"),
     ('scenarios = ["urban"]\nseeds = [0]\nseed = 3', "seed: unknown key"),
