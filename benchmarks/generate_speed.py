@@ -55,6 +55,28 @@ def simulate_only(sequences: int, frames: int, lidar: bool) -> float:
     return time.perf_counter() - t0
 
 
+def _burn(n: int = 4_000_000) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t0
+
+
+def parallelism() -> float:
+    """How many cores two CPU-bound processes get right now, in units of one process alone (2.0 on
+    an idle 2-core machine): the ceiling of every 2-worker ratio measured beside it."""
+    from multiprocessing import get_context
+
+    with get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [1000, 1000])  # started
+        one = _burn()
+        t0 = time.perf_counter()
+        pool.map(_burn, [4_000_000, 4_000_000])
+        two = time.perf_counter() - t0
+    return 2 * one / two
+
+
 def timed_generate(tmp: Path, **kwargs) -> float:
     out = tmp / "ds"
     shutil.rmtree(out, ignore_errors=True)
@@ -141,7 +163,7 @@ def main(argv=None) -> int:
     total = n_seq * n
     tmp = Path(tempfile.mkdtemp(prefix="radsim_genspeed_"))
     load_before = load_average()
-    runs = {k: [] for k in ("sim", "local1", "local2", "ray1", "ray2", "sim_lidar", "lidar1")}
+    runs = {k: [] for k in ("parallelism", "sim", "local1", "local2", "ray1", "ray2", "sim_lidar", "lidar1")}
     ray_engine = None
     ray_start = ray_stop = float("nan")
     try:
@@ -153,6 +175,7 @@ def main(argv=None) -> int:
             ray_start = time.perf_counter() - t0
             timed_generate(tmp, sequences=2, frames=20, lidar=False, engine=ray_engine)  # workers import radsim
         for _ in range(args.repeats):
+            runs["parallelism"].append(parallelism())
             runs["sim"].append(simulate_only(n_seq, n, False))
             runs["local1"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, workers=1))
             runs["local2"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, workers=2))
@@ -170,8 +193,8 @@ def main(argv=None) -> int:
             ray_engine = None
         # the same 200 s street for both lengths (what the generator holds), and each length's own
         # street (urban's street, so its scene, grows with the drive: 5x the triangles for 10x the time)
-        rss = {f: [peak_rss_mb(tmp, f, LONG_DRIVE_S) for _ in range(2)] for f in (200, 2000)}
-        rss_own = {f: [peak_rss_mb(tmp, f) for _ in range(2)] for f in (200, 2000)}
+        rss = {f: [peak_rss_mb(tmp, f, LONG_DRIVE_S)] for f in (200, 2000)}
+        rss_own = {f: [peak_rss_mb(tmp, f)] for f in (200, 2000)}
         profile = profile_one_process(tmp, 200)
     finally:
         if ray_engine is not None:
@@ -194,6 +217,10 @@ def main(argv=None) -> int:
         f"figure, the ratios less). `urban`, seed 0, {n_seq} sequences x {n} frames = {total} frames radar-only "
         f"(every file written: scans, calib, poses, labels, truth, `radar_3frames`, `radar_5frames`, ImageSets, "
         f"radsim.json); medians of {args.repeats} interleaved repeats, ratios formed within a repeat.",
+        "",
+        f"Two CPU-bound Python processes got {med['parallelism']:.2f} x the throughput of one during these runs "
+        f"(median of {args.repeats} probes, {', '.join(f'{x:.2f}' for x in runs['parallelism'])}; 2.00 on an idle "
+        "machine): no 2-worker ratio below can exceed that.",
         "",
         "| run | seconds | frames/s | ratio | target | met |",
         "|---|---|---|---|---|---|",
