@@ -26,6 +26,7 @@ import json
 import os
 import platform
 import pstats
+import resource
 import shutil
 import subprocess
 import sys
@@ -77,12 +78,23 @@ def parallelism() -> float:
     return 2 * one / two
 
 
-def timed_generate(tmp: Path, **kwargs) -> float:
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the local engine's workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+CPU: dict[str, list[float]] = {}  # run name -> CPU seconds (local engine only: Ray's workers are not our children)
+
+
+def timed_generate(tmp: Path, name: str | None = None, **kwargs) -> float:
     out = tmp / "ds"
     shutil.rmtree(out, ignore_errors=True)
-    t0 = time.perf_counter()
+    c0, t0 = _cpu_seconds(), time.perf_counter()
     generate(out, scenario="urban", seed=0, progress=False, **kwargs)
     elapsed = time.perf_counter() - t0
+    if name is not None:
+        CPU.setdefault(name, []).append(_cpu_seconds() - c0)
     shutil.rmtree(out, ignore_errors=True)
     return elapsed
 
@@ -177,8 +189,8 @@ def main(argv=None) -> int:
         for _ in range(args.repeats):
             runs["parallelism"].append(parallelism())
             runs["sim"].append(simulate_only(n_seq, n, False))
-            runs["local1"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, workers=1))
-            runs["local2"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, workers=2))
+            runs["local1"].append(timed_generate(tmp, "local1", sequences=n_seq, frames=n, lidar=False, workers=1))
+            runs["local2"].append(timed_generate(tmp, "local2", sequences=n_seq, frames=n, lidar=False, workers=2))
             if ray_engine is not None:
                 ray_engine.window = 1  # one task at a time: one CPU's worth
                 runs["ray1"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, engine=ray_engine))
@@ -240,6 +252,11 @@ def main(argv=None) -> int:
             f"| Ray overhead over local, 2 CPUs | | | {100 * (ratio('ray2', 'local2') - 1):+.0f} % | <= 10 % | "
             f"{ok(ratio('ray2', 'local2') <= 1.10)} |",
         ]
+    cpu1, cpu2 = (float(np.median(CPU[k])) for k in ("local1", "local2"))
+    lines += [
+        f"| CPU seconds of the local engine, 2 workers / 1 process (all processes) | {cpu2:.2f} / {cpu1:.2f} | | "
+        f"{cpu2 / cpu1:.2f} | | |",
+    ]
     lines += [
         f"| `Simulator.frames` with lidar, 1 x {args.lidar_frames} frames (reference) | {med['sim_lidar']:.2f} | "
         f"{fps('sim_lidar', args.lidar_frames):.1f} | 1.00 | | |",
@@ -251,7 +268,10 @@ def main(argv=None) -> int:
         f"| peak RSS, 1 x 200 / 1 x 2000 frames, each its own drive (20 s / 200 s street) | | | "
         f"{own_med[200]:.0f} MB / {own_med[2000]:.0f} MB = {own_med[2000] / own_med[200]:.3f} | (scene size) | |",
     ]
-    lines += ["", f"RSS after importing radsim, before generating: {rss_base:.0f} MB (sampled every 5 ms from "
+    lines += ["", f"The CPU seconds say what the load hides: the two-worker run does {cpu2 / cpu1:.2f} x the work of "
+                  f"the one-process run, so on two free cores it would take about {cpu2 / cpu1 / 2:.2f} of its time, "
+                  f"{2 * cpu1 / cpu2:.2f} x faster, less the serial first pass and the tail.", ""]
+    lines += [f"RSS after importing radsim, before generating: {rss_base:.0f} MB (sampled every 5 ms from "
                   "`/proc/self/statm`)."]
     if runs["ray2"]:
         lines += ["", f"Ray, not in the times above: starting a fresh local instance (2 CPUs) took {ray_start:.1f} s, "
@@ -261,7 +281,7 @@ def main(argv=None) -> int:
     lines += [f"| {name} | {ms:.2f} |" for name, ms in profile]
     text = "\n".join(lines) + "\n"
     print(text)
-    print(json.dumps({"runs": runs, "rss_mb": rss, "rss_own_mb": rss_own}, indent=None))
+    print(json.dumps({"runs": runs, "cpu_s": CPU, "rss_mb": rss, "rss_own_mb": rss_own}, indent=None))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     return 0
