@@ -77,7 +77,8 @@ class Simulator:
             does not depend on it: frame ``j`` is the same for any ``frames > j`` (up to the
             preset's 20 s; asking for more frames lengthens the scenario, which changes it).
         lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
-        radar: radar preset name (``"vod"``, ``"ideal"``), a ``RadarConfig`` or a ``RadarModel``.
+        radar: radar preset name (``"vod"``, ``"ideal"``), a dict of ``RadarConfig`` fields
+            (``{"preset": "vod", "az_fov_deg": 30}``), a ``RadarConfig`` or a ``RadarModel``.
         timing: ``TimingConfig`` or dict of its fields (13 Hz capture, 10 Hz delivery by default).
         odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
         labels: ``LabelConfig`` or dict (label noise knobs, off by default).
@@ -339,13 +340,13 @@ def _as(cls, value, name):
 
 
 def _radar_model(radar):
+    """A RadarModel as is; a preset name, a dict of RadarConfig fields or a RadarConfig (ConfigError
+    naming ``radar`` otherwise) made into one."""
     from .sensors.radar import RadarConfig, RadarModel
 
     if isinstance(radar, RadarModel):
         return radar
-    if isinstance(radar, (str, RadarConfig)):
-        return RadarModel(radar)
-    raise ValueError(f"radar must be a preset name, a RadarConfig or a RadarModel, got {type(radar).__name__}")
+    return RadarModel(RadarConfig.coerce(radar, "radar"))
 
 
 __all__ = ["Simulator", "sensor_rng"]

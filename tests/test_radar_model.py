@@ -15,8 +15,9 @@ from scipy import stats
 
 from radsim.frame import FALSE_ALARM, GHOST, STATIC
 from radsim.geometry import T_from_xyz_rpy, apply_T, inv_T, rotate
-from radsim.sensors.radar import (PRESETS, MaterialRCS, RadarConfig, RadarDetections, RadarModel,
-                                  default_materials, radar_preset, required_snr_db, swerling1_pd)
+from radsim.config import ConfigError
+from radsim.sensors.radar import (MaterialRCS, RadarConfig, RadarDetections, RadarModel, default_materials,
+                                  required_snr_db, swerling1_pd)
 from radsim.sensors.returns import Material, RadarReturns, ReflectingPlane
 
 DEG = math.pi / 180
@@ -60,12 +61,45 @@ def clean(**kw) -> RadarConfig:
 
 # --- presets and exactness -----------------------------------------------------------------------
 def test_presets():
-    assert set(PRESETS) >= {"vod", "ideal"}
-    assert radar_preset("vod") == RadarConfig()
-    with pytest.raises(ValueError, match="vod, ideal"):
-        radar_preset("carla")
-    with pytest.raises(ValueError, match="range_res_m"):
-        RadarModel(RadarConfig(range_res_m=0.0))
+    assert RadarConfig.presets() == ("vod", "ideal")
+    assert RadarConfig.preset("vod") == RadarConfig()
+    with pytest.raises(ConfigError, match="vod, ideal"):
+        RadarConfig.preset("carla")
+    with pytest.raises(ConfigError, match=r"^range_res_m: must be > 0"):
+        RadarConfig(range_res_m=0.0)
+
+
+def test_config_round_trips_with_the_materials_by_name():
+    import json
+
+    cfg = RadarConfig.preset("vod", az_fov_deg=30.0)
+    d = json.loads(json.dumps(cfg.to_dict()))  # what a spec file or radsim.json holds
+    assert list(d["materials"]) == list(Material.NAMES)
+    assert RadarConfig.from_dict(d) == cfg
+    # a materials table names only what it changes (by name or code); the rest keep the defaults
+    part = RadarConfig.from_dict({"preset": "ideal", "materials": {"road": {"diffuse_db": -30.0}, 4: {"diffuse_db": -5.0}}})
+    assert part.materials[Material.ROAD] == MaterialRCS(-30.0)
+    assert part.materials[Material.METAL] == MaterialRCS(-5.0)
+    assert part.materials[Material.GLASS] == default_materials()[Material.GLASS]
+    assert not part.has_noise  # the preset's fields
+    for bad, match in (({"materials": {"wood": {"diffuse_db": 0.0}}}, r"^radar\.materials\.wood: unknown material"),
+                       ({"materials": {"road": {"diffuse_exponent": 1.0}}}, r"^radar\.materials\.road\.diffuse_db: required"),
+                       ({"materials": {"glass": {"diffuse_db": 0.0, "specular_width_deg": 0.0}}},
+                        r"^radar\.materials\.glass\.specular_width_deg: must be > 0"),
+                       ({"el_fov_deg": 95.0}, r"^radar\.el_fov_deg: must be < 90"),
+                       ({"fov": 3}, r"^radar\.fov: unknown key")):
+        with pytest.raises(ConfigError, match=match):
+            RadarConfig.from_dict(bad, "radar")
+
+
+def test_model_and_simulator_take_a_dict():
+    from radsim import Simulator
+
+    assert RadarModel({"preset": "vod", "az_fov_deg": 30.0}).config == RadarConfig(az_fov_deg=30.0)
+    sim = Simulator("straight", seed=0, frames=2, lidar=False, radar={"preset": "ideal", "has_noise": True})
+    assert sim.radar_model.config == RadarConfig.preset("ideal", has_noise=True)
+    with pytest.raises(ConfigError, match=r"^radar: must be a preset name \(vod, ideal\)"):
+        Simulator("straight", seed=0, frames=2, lidar=False, radar=3)
 
 
 def test_ideal_every_return_is_exactly_one_detection():
@@ -132,7 +166,7 @@ def test_detection_probability_follows_swerling1():
     m = RadarModel(cfg)
     r = np.geomspace(3, 99, 60)
     ret = make_returns(sph(r, 0.0, 0.0), instance=np.arange(60), cos_inc=0.4, az_step=0.35 * DEG, el_step=0.35 * DEG)
-    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    snr = m.loop_gain * m.ray_rcs(ret) / r ** 4
     p = swerling1_pd(snr, cfg.false_alarm_rate)
     assert p.min() < 0.2 and p.max() > 0.95  # the test spans the whole curve
     trials = 400
@@ -159,7 +193,7 @@ def test_noise_std_per_dimension_follows_sigma_formula():
     n = len(xyz)
     ret = make_returns(xyz, v_r=np.linspace(-8, 8, n), instance=np.arange(n), cos_inc=0.3,
                        az_step=0.45 * DEG, el_step=0.45 * DEG)
-    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    snr = m.loop_gain * m.ray_rcs(ret) / r ** 4
     assert 10 * np.log10(snr).min() < 8 and 10 * np.log10(snr).max() > 25  # resolution- and SNR-limited
     inv = 1 / np.sqrt(2 * snr)
     s_r = cfg.range_res_m * np.sqrt(inv ** 2 + cfg.range_bias_fraction ** 2)
@@ -277,7 +311,7 @@ def test_angle_peaks_limited_per_range_doppler_cell():
 def test_one_angle_peak_fast_path_equals_the_general_selection():
     """k = 1 on sorted groups takes a one-pass path; it must keep exactly the rows the general
     (lexsort) selection keeps, ties included (the first row of equal powers)."""
-    from radsim.sensors.radar import _top_k_per_group
+    from radsim.sensors.radar.cells import top_k_per_group as _top_k_per_group
 
     rng = np.random.default_rng(5)
     group = np.sort(rng.integers(0, 300, 2000))
@@ -301,7 +335,7 @@ def test_one_angle_peak_fast_path_equals_the_general_selection():
 # --- Doppler --------------------------------------------------------------------------------------
 def test_aliasing_folds_into_unambiguous_interval():
     v_max = 20.0
-    cfg = replace(radar_preset("ideal"), has_aliasing=True, v_max_mps=v_max)
+    cfg = replace(RadarConfig.preset("ideal"), has_aliasing=True, v_max_mps=v_max)
     v = np.linspace(-95, 95, 381)
     ret = make_returns(sph(np.linspace(5, 80, 381), 10.0, 0.0), v_r=v)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0))
@@ -319,7 +353,7 @@ def test_aliasing_folds_into_unambiguous_interval():
 def test_micro_doppler_is_added_when_on():
     xyz = sph(np.linspace(5, 40, 50), 0.0, 0.0)
     ret = make_returns(xyz, v_r=2.0, micro=np.linspace(-1.5, 1.5, 50))
-    on = RadarModel(replace(radar_preset("ideal"), has_micro_doppler=True)).detect(ret, np.random.default_rng(0))
+    on = RadarModel(replace(RadarConfig.preset("ideal"), has_micro_doppler=True)).detect(ret, np.random.default_rng(0))
     off = RadarModel("ideal").detect(ret, np.random.default_rng(0))
     np.testing.assert_allclose(on.v_r, 2.0 + ret.micro_v_r)
     np.testing.assert_allclose(off.v_r, 2.0)
@@ -380,7 +414,7 @@ def test_ghosts_are_mirror_images_of_real_returns():
     p = apply_T(inv_T(T_wr), pw)
     u = p / np.linalg.norm(p, axis=1, keepdims=True)
     ret = make_returns(p, v_r=-u @ v_radar, cos_inc=1.0)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar)
     real, ghost = det.subset(det.instance != GHOST), det.subset(det.instance == GHOST)
     assert len(real) == 6 and len(ghost) == 4
@@ -406,7 +440,7 @@ def test_ghost_doppler_of_a_moving_target_is_the_rate_of_the_mirror_path():
     v_radar = rotate(inv_T(T_wr), v_radar_w)
     u = p / np.linalg.norm(p)
     ret = make_returns(p[None], v_r=(vp - v_radar) @ u, instance=4, cos_inc=1.0)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar,
                                  point_velocity=vp[None])
     g = det.subset(det.instance == GHOST)
@@ -430,7 +464,7 @@ def test_radar_velocity_fitted_from_static_returns_when_not_given():
     v_radar = np.array([7.0, 0.3, 0.0])
     u = p / np.linalg.norm(p, axis=1, keepdims=True)
     ret = make_returns(p, v_r=-u @ v_radar)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True)
     a = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None, radar_velocity=v_radar)
     b = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None)
     np.testing.assert_allclose(a.v_r, b.v_r, atol=1e-9)

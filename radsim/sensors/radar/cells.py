@@ -1,0 +1,269 @@
+"""Resolution cells: returns in one range x Doppler x azimuth x elevation cell become one detection.
+
+Angles are binned in direction cosine (``sin az``, ``sin el``), as a planar array resolves them,
+so the azimuth cell widens as ``1 / cos(az)`` off boresight (ARS548: 1.2 deg at boresight,
+1.68 deg at 45 deg). All returns in one cell add their power and become one candidate at the
+power-weighted position; the candidate belongs to the object (instance) bringing most power to
+the cell. Angle finding then resolves only a few angle cells per range-Doppler cell.
+
+Cells are grouped by sorting integer keys (one ``argsort`` per scan, grouped sums by
+``bincount``): no loop over returns or cells.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ...frame import STATIC
+from .config import RadarConfig
+
+_DEG = math.pi / 180.0
+
+
+@dataclass
+class SeenReturns:
+    """The returns inside the field of view, with what the cells are built from (one row each)."""
+
+    x: np.ndarray  # radar-frame position
+    y: np.ndarray
+    z: np.ndarray
+    rho: np.ndarray  # sqrt(x^2 + y^2)
+    r: np.ndarray  # range
+    inv_r: np.ndarray  # 1 / range
+    index: np.ndarray | None  # rows of the scan's RadarReturns (None: all of them, in order)
+    instance: np.ndarray
+    object_index: np.ndarray
+    v_true: np.ndarray  # exact radial velocity (micro-Doppler included when on)
+    v_meas: np.ndarray  # the same, aliased when aliasing is on
+    sigma: np.ndarray  # RCS of the ray (m^2)
+    power: np.ndarray  # received power / loop gain: sigma G_ant / R^4
+
+    def __len__(self) -> int:
+        return len(self.r)
+
+    def select(self, a, dtype=None) -> np.ndarray:
+        """Rows of a per-return array of the whole scan that are in the field of view."""
+        a = np.asarray(a) if dtype is None else np.asarray(a, dtype=dtype)
+        return a if self.index is None else a[self.index]
+
+    def source(self, rows: np.ndarray) -> np.ndarray:
+        """Rows of the whole scan of the seen returns ``rows``."""
+        return rows if self.index is None else self.index[rows]
+
+
+@dataclass
+class Cells:
+    """Candidate detections before the detection draw (one row per resolution cell or ghost)."""
+
+    xyz: np.ndarray  # power-weighted position of everything in the cell
+    v: np.ndarray  # power-weighted (aliased when enabled) radial velocity of the cell
+    snr: np.ndarray  # expected SNR, linear
+    rcs: np.ndarray  # summed RCS (m^2)
+    instance: np.ndarray
+    true_xyz: np.ndarray
+    body_xyz: np.ndarray
+    true_v: np.ndarray
+    object_index: np.ndarray
+    n_returns: np.ndarray
+    v_point: np.ndarray | None = None  # (C, 3) mean point velocity, radar frame (for ghosts)
+    v_sensor: np.ndarray | None = None  # (3,) radar velocity, radar frame (for ghosts)
+
+    def __len__(self) -> int:
+        return len(self.snr)
+
+    @classmethod
+    def empty(cls, v_point: bool, v_sensor) -> "Cells":
+        z3, z0, zi = np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
+        return cls(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z3 if v_point else None, v_sensor)
+
+    def concatenate(self, other: "Cells") -> "Cells":
+        """These cells followed by ``other`` (``v_sensor`` is this scan's, shared)."""
+        out = {}
+        for f in fields(Cells):
+            x, y = getattr(self, f.name), getattr(other, f.name)
+            if f.name == "v_sensor":
+                out[f.name] = x
+            else:
+                out[f.name] = None if (x is None or y is None) else np.concatenate([x, y])
+        return Cells(**out)
+
+
+class CellGrid:
+    """The radar's resolution grid: range x Doppler x sin(az) x sin(el) cells, and angle finding."""
+
+    def __init__(self, config: RadarConfig):
+        self.config = c = config
+        self.du = c.az_res_deg * _DEG  # cell width in sin(az) (= az resolution at boresight)
+        self.dv = c.el_res_deg * _DEG  # cell width in sin(el)
+
+    @property
+    def n_cells(self) -> float:
+        """Number of range x azimuth x elevation x Doppler cells inside the FoV and range limits."""
+        c = self.config
+        n_r = (c.range_max_m - c.range_min_m) / c.range_res_m
+        n_a = 2.0 * math.sin(c.az_fov_deg * _DEG) / self.du
+        n_e = 2.0 * math.sin(c.el_fov_deg * _DEG) / self.dv
+        n_d = 2.0 * c.v_max_mps / c.v_res_mps
+        return n_r * n_a * n_e * n_d
+
+    def merge(self, seen: SeenReturns, body_xyz: np.ndarray, loop_gain: float, v_point: np.ndarray | None,
+              v_sensor: np.ndarray | None, need_v_point: bool) -> Cells:
+        """The candidate cells of one scan's seen returns.
+
+        Returns are grouped by (cell, object) with one sort of integer keys: STATIC returns share
+        one object (their body_xyz is the world frame). A cell's power is the sum of its groups'
+        and it belongs to its strongest group; after the angle-peak limit, the power-weighted
+        centroid and truth are summed over the returns of the kept cells only.
+
+        Args:
+            body_xyz: (R, 3) of the whole scan (``RadarReturns.body_xyz``).
+            v_point: (R, 3) every return's velocity over ground (whole scan), or None.
+            need_v_point: give the cells a velocity (for ghosts); without ``v_point`` it is taken
+                along the line of sight, ``u (v_r + u . v_sensor)``, exact for static points.
+        """
+        c = self.config
+        n = len(seen)
+        if n == 0:
+            return Cells.empty(need_v_point, v_sensor)
+        x, y, z, w = seen.x, seen.y, seen.z, seen.power
+        if not c.has_merging:
+            xyz = np.column_stack([x, y, z])
+            if v_point is not None:
+                v_point = seen.select(v_point)
+            elif need_v_point:  # velocity along the line of sight: exact for static points
+                u = xyz * seen.inv_r[:, None]
+                v_point = u * (seen.v_true + u @ v_sensor)[:, None]
+            return Cells(xyz, seen.v_meas, loop_gain * w, seen.sigma, seen.instance, xyz.copy(),
+                         seen.select(body_xyz, np.float64).copy(), seen.v_true, seen.object_index,
+                         np.ones(n, np.int64), v_point, v_sensor)
+
+        instance, object_index, v_true, v_meas = seen.instance, seen.object_index, seen.v_true, seen.v_meas
+        # Integer cell key per return: range x Doppler x sin(az) x sin(el) bins (spans of this
+        # scan), range and Doppler leading so that each range-Doppler pair is one run of cells.
+        sin_az = y / np.maximum(seen.rho, 1e-300)
+        if c.has_aliasing:
+            n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))
+            d_bin = np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1)
+        else:
+            d_bin = np.floor(v_meas / c.v_res_mps).astype(np.int64)
+        bins = [np.floor(seen.r * (1.0 / c.range_res_m)).astype(np.int64), d_bin,
+                np.floor(sin_az * (1.0 / self.du)).astype(np.int64),
+                np.floor(z * seen.inv_r * (1.0 / self.dv)).astype(np.int64),
+                np.where(instance == STATIC, -1, object_index)]  # the object: STATIC returns share one
+        key = np.zeros(n, np.int64)
+        span = []
+        for b in bins:
+            lo = b.min()
+            span.append(int(b.max() - lo) + 1)
+            key = key * span[-1] + (b - lo)
+        n_obj, n_angle = span[4], span[2] * span[3]
+        # groups = (cell, object) runs of the sorted keys; cells = runs of groups
+        order = np.argsort(key)
+        sk = key[order]
+        gstart = run_starts(sk)
+        ginv = np.empty(n, np.int64)
+        ginv[order] = run_ids(gstart, n)  # group of each return
+        gw = np.bincount(ginv, weights=w, minlength=len(gstart))  # power per group
+        gcell = sk[gstart] // n_obj
+        cstart = run_starts(gcell)
+        cell_of_group = run_ids(cstart, len(gstart))
+        cell_power = np.bincount(cell_of_group, weights=gw, minlength=len(cstart))
+        # the dominant (strongest) group of each cell, the first one on a tie
+        dom = first_max_per_run(gw, cstart)
+        if c.max_angles_per_rd_cell is not None:
+            # Angle finding resolves only a few peaks per range-Doppler cell: keep the strongest
+            # angle cells of each (range, Doppler) pair, and none masked by the strongest one's sidelobes.
+            kept = np.flatnonzero(top_k_per_group(gcell[cstart] // n_angle, cell_power, c.max_angles_per_rd_cell,
+                                                  10.0 ** (-c.angle_sidelobe_db / 10.0)))
+        else:
+            kept = np.arange(len(cstart))
+        # Power-weighted sums over the returns of the kept cells, and over those of their dominant
+        # groups (bincount is numpy's fastest grouped sum).
+        n_k = len(kept)
+        cell_id = np.full(len(cstart), -1)
+        cell_id[kept] = np.arange(n_k)
+        rc = cell_id[cell_of_group[ginv]]
+        in_cell = np.flatnonzero(rc >= 0)
+        group_id = np.full(len(gstart), -1)
+        group_id[dom[kept]] = np.arange(n_k)
+        rg = group_id[ginv]
+        in_dom = np.flatnonzero(rg >= 0)
+        src_cell, src_dom = seen.source(in_cell), seen.source(in_dom)
+        rc, rg = rc[in_cell], rg[in_dom]
+
+        def csum(v):
+            return np.bincount(rc, weights=v, minlength=n_k)
+
+        def dsum(v):
+            return np.bincount(rg, weights=v, minlength=n_k)
+
+        wc, wd = w[in_cell], w[in_dom]
+        cw, dw = csum(wc), dsum(wd)
+        cxyz = np.column_stack([csum(wc * x[in_cell]), csum(wc * y[in_cell]), csum(wc * z[in_cell])]) / cw[:, None]
+        if v_point is not None:
+            vp = v_point[src_cell]
+            cell_v_point = np.column_stack([csum(wc * vp[:, i]) for i in range(3)]) / cw[:, None]
+        elif need_v_point:  # the cell's velocity along its line of sight: exact for static cells
+            u = cxyz / np.linalg.norm(cxyz, axis=1, keepdims=True)
+            cell_v_point = u * (csum(wc * v_true[in_cell]) / cw + u @ v_sensor)[:, None]
+        else:
+            cell_v_point = None
+        body = np.asarray(body_xyz, dtype=np.float64)[src_dom]
+        true_xyz = np.column_stack([dsum(wd * x[in_dom]), dsum(wd * y[in_dom]), dsum(wd * z[in_dom])]) / dw[:, None]
+        body_cell = np.column_stack([dsum(wd * body[:, i]) for i in range(3)]) / dw[:, None]
+        # the first return of each dominant group (instance and object are shared; STATIC cells
+        # take the object of their first return), whatever order the sort left equal keys in
+        rep = np.minimum.reduceat(order, gstart)[dom[kept]]
+        return Cells(
+            xyz=cxyz, v=csum(wc * v_meas[in_cell]) / cw, snr=loop_gain * cw, rcs=csum(seen.sigma[in_cell]),
+            instance=instance[rep], true_xyz=true_xyz, body_xyz=body_cell, true_v=dsum(wd * v_true[in_dom]) / dw,
+            object_index=object_index[rep], n_returns=np.bincount(rc, minlength=n_k),
+            v_point=cell_v_point, v_sensor=v_sensor)
+
+
+# --- grouping helpers (runs of equal keys in sorted arrays) --------------------------------------
+def run_starts(sorted_keys: np.ndarray) -> np.ndarray:
+    """Start index of each run of equal values in a sorted, non-empty array."""
+    brk = np.empty(len(sorted_keys), bool)
+    brk[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=brk[1:])
+    return np.flatnonzero(brk)
+
+
+def run_ids(starts: np.ndarray, n: int) -> np.ndarray:
+    """(n,) the run number of every element, for runs beginning at ``starts`` (ascending, from 0)."""
+    return np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
+
+
+def first_max_per_run(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Index of the first maximum of ``values`` within each run ``starts[i]:starts[i + 1]``."""
+    run = run_ids(starts, len(values))
+    cand = np.flatnonzero(values >= np.maximum.reduceat(values, starts)[run])
+    return cand[run_starts(run[cand])]
+
+
+def top_k_per_group(group: np.ndarray, power: np.ndarray, k: int, rel_floor: float) -> np.ndarray:
+    """Mask of the ``k`` strongest rows of each group, dropping rows below ``rel_floor`` x the
+    group's max (the first row on a tie of powers)."""
+    if k == 1 and len(group) and (group[1:] >= group[:-1]).all():  # sorted groups: one pass
+        keep = np.zeros(len(group), bool)
+        keep[first_max_per_run(power, run_starts(group))] = True
+        return keep
+    order = np.lexsort((-power, group))
+    g = group[order]
+    start = np.empty(len(g), bool)
+    start[:1] = True
+    np.not_equal(g[1:], g[:-1], out=start[1:])
+    pos = np.arange(len(g))
+    first = np.maximum.accumulate(np.where(start, pos, 0))
+    rank = pos - first
+    p = power[order]
+    ok = (rank < k) & (p >= rel_floor * p[first])
+    keep = np.zeros(len(g), bool)
+    keep[order[ok]] = True
+    return keep
+
+
+__all__ = ["Cells", "CellGrid", "SeenReturns", "first_max_per_run", "run_ids", "run_starts", "top_k_per_group"]
