@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import Config, require
 from .geometry import apply_T, inv_T, skew, xyz_from_spherical
 from .raycast import TriangleScene, make_caster
 from .scenario.meshes import PART_LEG_LEFT, PART_LEG_RIGHT, PART_WHEEL
@@ -144,25 +145,24 @@ class SceneSensor:
 
 
 @dataclass
-class RadarRays:
-    """The grid of rays cast from the radar (finer than its resolution cells, covering its FoV)."""
+class RadarRays(Config):
+    """The grid of rays cast from the radar: finer than its resolution cells, covering its field of
+    view. The field of view itself is the radar's (``RadarConfig.az_fov_deg`` / ``el_fov_deg``),
+    given to :meth:`directions`: one source for both."""
 
-    az_fov_deg: float = 60.0  # half width
-    el_fov_deg: float = 15.0
-    az_step_deg: float = 0.5
-    el_step_deg: float = 1.0
-    max_range_m: float = 150.0
+    az_step_deg: float = 0.5  #: deg between rays in azimuth (the ARS548's cell is 1.2 deg)
+    el_step_deg: float = 1.0  #: deg between rays in elevation (its cell is 2.3 deg)
+    max_range_m: float = 150.0  #: m; rays are cast no farther (nor beyond the radar's range limit)
 
     def validate(self):
-        if not (0 < self.az_fov_deg <= 90 and 0 < self.el_fov_deg < 90):
-            raise ValueError(f"RadarRays: fov must be in (0, 90] deg, got {self.az_fov_deg}, {self.el_fov_deg}")
-        if not (0 < self.az_step_deg <= 5 and 0 < self.el_step_deg <= 5 and self.max_range_m > 0):
-            raise ValueError("RadarRays: steps must be in (0, 5] deg and max_range_m > 0")
+        require(0 < self.az_step_deg <= 5, "az_step_deg", f"must be in (0, 5] deg, got {self.az_step_deg!r}")
+        require(0 < self.el_step_deg <= 5, "el_step_deg", f"must be in (0, 5] deg, got {self.el_step_deg!r}")
+        require(self.max_range_m > 0, "max_range_m", f"must be > 0, got {self.max_range_m!r}")
 
-    def directions(self) -> np.ndarray:
-        """(R, 3) unit directions in the radar frame."""
-        az = np.deg2rad(np.arange(-self.az_fov_deg, self.az_fov_deg + 1e-9, self.az_step_deg))
-        el = np.deg2rad(np.arange(-self.el_fov_deg, self.el_fov_deg + 1e-9, self.el_step_deg))
+    def directions(self, az_fov_deg: float, el_fov_deg: float) -> np.ndarray:
+        """(R, 3) unit directions in the radar frame over the half fields of view given (deg)."""
+        az = np.deg2rad(np.arange(-az_fov_deg, az_fov_deg + 1e-9, self.az_step_deg))
+        el = np.deg2rad(np.arange(-el_fov_deg, el_fov_deg + 1e-9, self.el_step_deg))
         A, E = np.meshgrid(az, el, indexing="ij")
         return xyz_from_spherical(np.ones(A.size), A.ravel(), E.ravel())
 

@@ -83,7 +83,8 @@ class Simulator:
         odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
         labels: ``LabelConfig`` or dict (label noise knobs, off by default).
         lidar_config: ``LidarConfig`` or dict (beams, azimuth step, noise).
-        radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from).
+        radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from; it covers the
+            radar's field of view, ``RadarConfig.az_fov_deg`` / ``el_fov_deg``).
         raycaster: ``"embree"`` (default) or ``"pybullet"``.
         rig: a ``SensorRig`` (VoD extrinsics by default).
         **scenario_options: passed to the preset (e.g. ``speed_kmh`` for ``straight``).
@@ -128,14 +129,13 @@ class Simulator:
         self._T_ego_radar, self._T_ego_camera = self.rig.T_ego_radar, self.rig.T_ego_camera  # fixed from here on
         self.lidar_enabled = bool(lidar)
         self.lidar = LidarModel(_as(LidarConfig, lidar_config, "lidar_config"))
-        self.radar_rays = _as(RadarRays, radar_rays, "radar_rays")
-        self.radar_rays.validate()
-        self._radar_dirs = self.radar_rays.directions()
+        self.radar_rays = RadarRays.coerce(radar_rays, "radar_rays")
         self.radar_model = _radar_model(radar)
+        rc = self.radar_model.config
+        self._radar_dirs = self.radar_rays.directions(rc.az_fov_deg, rc.el_fov_deg)  # the radar's own FoV
         # no need to cast radar rays beyond the range the radar reports (returns there are cut)
-        rc = getattr(self.radar_model, "config", None)
         self._radar_cast_range = self.radar_rays.max_range_m
-        if rc is not None and rc.has_fov_limits:
+        if rc.has_fov_limits:
             self._radar_cast_range = min(self._radar_cast_range, rc.range_max_m)
         odo = OdometryConfig.preset(odometry) if isinstance(odometry, str) else _as(OdometryConfig, odometry, "odometry")
         self.odometry = Odometry(odo, self.seed, self.sequence, self.n_frames, 1.0 / self.timing.lidar_rate_hz)
@@ -148,7 +148,7 @@ class Simulator:
             "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
             "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
             "odometry": odo, "labels": self.label_config, "lidar_config": self.lidar.config,
-            "radar_rays": self.radar_rays, "radar": getattr(self.radar_model, "config", str(radar)),
+            "radar_rays": self.radar_rays, "radar": self.radar_model.config,
             "raycaster": raycaster, "scenario_options": scenario_options,
             "rig": {"T_ego_lidar": self.rig.T_ego_lidar, "T_camera_lidar": self.rig.T_camera_lidar,
                     "T_camera_radar": self.rig.T_camera_radar, "P2": self.rig.P2},

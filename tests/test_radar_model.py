@@ -100,6 +100,13 @@ def test_model_and_simulator_take_a_dict():
     assert sim.radar_model.config == RadarConfig.preset("ideal", has_noise=True)
     with pytest.raises(ConfigError, match=r"^radar: must be a preset name \(vod, ideal\)"):
         Simulator("straight", seed=0, frames=2, lidar=False, radar=3)
+    # one field-of-view source: the ray fan covers the radar's FoV
+    narrow = Simulator("straight", seed=0, frames=2, lidar=False, radar={"az_fov_deg": 30.0, "el_fov_deg": 8.0})
+    d = narrow._radar_dirs
+    assert np.degrees(np.abs(np.arctan2(d[:, 1], d[:, 0]))).max() == pytest.approx(30.0)
+    assert np.degrees(np.abs(np.arcsin(d[:, 2]))).max() == pytest.approx(8.0)
+    with pytest.raises(ConfigError, match=r"^radar_rays\.az_fov_deg: unknown key"):
+        Simulator("straight", seed=0, frames=2, lidar=False, radar_rays={"az_fov_deg": 30.0})
 
 
 def test_ideal_every_return_is_exactly_one_detection():
