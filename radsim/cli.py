@@ -14,6 +14,7 @@ import sys
 COMMANDS = {
     "demo": ("accumulate.demo", "simulate a short drive, run and score every method, write a report"),
     "generate": ("radsim.datasets.generate", "write simulated sequences in the View-of-Delft layout"),
+    "fidelity": ("radsim.fidelity", "compare simulated radar scans with a VoD tree's (KS, Wasserstein, plots)"),
     "score-ego": ("accumulate.ego.score", "score ego-motion estimators against exact truth"),
     "score-accumulation": ("accumulate.scoring", "score N-scan accumulation (ego x dynamic correction)"),
     "accumulate": ("accumulate.export", "write an accumulated radar_Nframes-style tree"),
