@@ -71,10 +71,62 @@ def _pose(route: Route, s: float, d: float, yaw_offset: float = 0.0, z: float = 
     return make_T(np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]), [p[0, 0], p[0, 1], z])
 
 
+@dataclass
+class Streetscape:
+    """What stands along a street: buildings, open lots and street furniture (lengths in m).
+
+    Ranges are ``(low, high)`` of a uniform draw per item. The defaults describe a Dutch town
+    street (Delft, where View-of-Delft was recorded): blocks of houses behind front yards, with
+    open lots (squares, lawns, canal banks, side yards) through which the next row of buildings
+    is seen far off, trees and lamp posts along the curb, bollards, parked bicycles.
+    """
+
+    block_length_m: tuple = (8.0, 25.0)  #: facade blocks along the street
+    block_gap_m: tuple = (0.0, 4.0)  #: gaps between blocks
+    facade_height_m: tuple = (6.0, 18.0)
+    glass_fraction: float = 0.25  #: share of glass facades (the rest concrete / brick)
+    setback_m: tuple = (0.0, 0.0)  #: front yard between the sidewalk and the facade
+    open_lot_fraction: float = 0.0  #: share of blocks left open (square, lawn, canal, side yard)
+    backdrop_setback_m: tuple = (25.0, 60.0)  #: how far behind an open lot the next buildings stand
+    hedge_fraction: float = 0.0  #: share of front yards (setback >= 1.5 m) with a hedge along the sidewalk
+    hedge_height_m: tuple = (0.8, 1.6)
+    pole_spacing_m: tuple = (15.0, 30.0)  #: lamp posts near the curb
+    pole_height_m: tuple = (4.0, 7.0)
+    tree_spacing_m: tuple = (10.0, 20.0)  #: street trees on the sidewalk
+    tree_fraction: float = 0.7  #: share of tree positions planted
+    bollard_spacing_m: tuple = (0.0, 0.0)  #: metal bollards / sign posts at the curb (0: none)
+    bicycle_racks_per_side: tuple = (0, 3)  #: racks with parked bicycles (integers, high exclusive)
+    parked_fraction: float | None = None  #: share of parking slots taken (None: the preset's own)
+    ground_bounce_loss_db: float | None = None  #: two-way loss of the road-bounce multipath (None: none)
+
+    def validate(self) -> None:
+        for name in ("block_length_m", "block_gap_m", "facade_height_m", "setback_m", "backdrop_setback_m",
+                     "hedge_height_m", "pole_spacing_m", "pole_height_m", "tree_spacing_m", "bollard_spacing_m"):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                raise ValueError(f"Streetscape.{name} must be (low, high) with 0 <= low <= high, got {(lo, hi)}")
+        for name in ("glass_fraction", "open_lot_fraction", "hedge_fraction", "tree_fraction", "parked_fraction"):
+            if getattr(self, name) is not None and not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"Streetscape.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.block_length_m[0] <= 0 or self.pole_spacing_m[0] <= 0 or self.tree_spacing_m[0] <= 0:
+            raise ValueError("Streetscape: block lengths and pole / tree spacings must be > 0")
+
+
 def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: float, s1: float,
-                 layout: StreetLayout, gaps=(), parked_density: float = 0.5, guard_rail: bool = False):
+                 layout: StreetLayout, gaps=(), parked_density: float = 0.5, guard_rail: bool = False,
+                 scape: Streetscape | None = None, extra_rng: np.random.Generator | None = None):
     """Static scene along ``route`` from station ``s0`` to ``s1``; ``gaps`` are (sa, sb) station
-    intervals (junctions) left free of sidewalks, facades and furniture."""
+    intervals (junctions) left free of sidewalks, facades and furniture.
+
+    ``rng`` draws what the original street had (blocks, poles, trees, parked cars, racks) in an
+    unchanged order; ``extra_rng`` draws everything a :class:`Streetscape` adds (setbacks, open
+    lots, hedges, bollards), so adding those leaves the rest of the scene as it was.
+    """
+    scape = scape or Streetscape()
+    scape.validate()
+    if scape.parked_fraction is not None:
+        parked_density = scape.parked_fraction
+    rx = extra_rng if extra_rng is not None else np.random.default_rng(0)
     edge, fac = layout.road_edge, layout.facade_offset
     h = layout.sidewalk_height
     b.add_triangles(*_ribbon(route, s0, s1, -edge, edge, 0.0, 0.0), Material.ROAD, "road")
@@ -92,34 +144,38 @@ def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: fl
             b.add_triangles(*_ribbon(route, sa, sb, d_in, d_out, h, h), Material.SIDEWALK, "sidewalk")
             b.add_triangles(*_ribbon(route, sa, sb, d_in, d_in, 0.0, h, step=3.0), Material.CONCRETE, "curb")
     for side in (-1, 1):
-        # facades: blocks of 8-25 m with small gaps, 6-18 m high, concrete or glass
+        # facade blocks with small gaps, concrete or glass; some blocks are open lots with the
+        # next buildings far behind, some front yards have a hedge
         s = s0 + rng.uniform(0, 5)
         while s < s1:
-            length = rng.uniform(8, 25)
+            length = rng.uniform(*scape.block_length_m)
             mid = s + length / 2
             if free(s, 1.0) and free(s + length, 1.0) and free(mid):
-                height = rng.uniform(6, 18)
-                mat = Material.GLASS if rng.random() < 0.25 else Material.CONCRETE
-                T = _pose(route, mid, side * (fac + 0.5))
-                mesh = M.PartMesh.build([(M.box((length, 1.0, height), (0, 0, height / 2)), mat, M.PART_BODY)])
-                b.add_static(mesh, T, "facade")
-                normal = -side * T[:3, 1]  # facing the street
-                b.planes.append(ReflectingPlane(point=T[:3, 3] + side * 0.0 + normal * 0.5, normal=normal,
-                                                center=T[:3, 3] + normal * 0.5 + np.array([0, 0, height / 2]),
-                                                half_extent=np.array([length / 2, height / 2]), along=T[:3, 0].copy()))
-            s += length + rng.uniform(0.0, 4.0)
+                height = rng.uniform(*scape.facade_height_m)
+                mat = Material.GLASS if rng.random() < scape.glass_fraction else Material.CONCRETE
+                open_lot = rx.random() < scape.open_lot_fraction
+                offset = fac + rx.uniform(*scape.setback_m)
+                if open_lot:
+                    offset += rx.uniform(*scape.backdrop_setback_m)
+                elif offset - fac >= 1.5 and rx.random() < scape.hedge_fraction:
+                    hh = rx.uniform(*scape.hedge_height_m)
+                    T_h = _pose(route, mid, side * (fac + 0.5), z=h)
+                    b.add_static(M.PartMesh.build([(M.box((length, 0.8, hh), (0, 0, hh / 2)), Material.VEGETATION,
+                                                    M.PART_BODY)]), T_h, "hedge")
+                _facade(b, route, mid, side, offset, length, height, mat)
+            s += length + rng.uniform(*scape.block_gap_m)
         # poles near the curb, trees on the sidewalk
         s = s0 + rng.uniform(0, 10)
         while s < s1:
             if free(s, 2.0):
                 T = _pose(route, s, side * (edge + 0.5))
-                hgt = rng.uniform(4, 7)
+                hgt = rng.uniform(*scape.pole_height_m)
                 b.add_static(M.PartMesh.build([(M.cylinder(0.08, hgt, (0, 0, hgt / 2 + h), segments=10),
                                                  Material.METAL, M.PART_BODY)]), T, "pole")
-            s += rng.uniform(15, 30)
+            s += rng.uniform(*scape.pole_spacing_m)
         s = s0 + rng.uniform(0, 12)
         while s < s1:
-            if free(s, 3.0) and rng.random() < 0.7:
+            if free(s, 3.0) and rng.random() < scape.tree_fraction:
                 T = _pose(route, s, side * (edge + 1.8))
                 trunk = rng.uniform(2.0, 3.0)
                 crown = rng.uniform(2.0, 4.0)
@@ -128,7 +184,15 @@ def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: fl
                     (M.box((crown, crown, crown), (0, 0, trunk + h + crown / 2), yaw=rng.uniform(0, 1)),
                      Material.VEGETATION, M.PART_BODY)])
                 b.add_static(mesh, T, "tree")
-            s += rng.uniform(10, 20)
+            s += rng.uniform(*scape.tree_spacing_m)
+        if scape.bollard_spacing_m[1] > 0:  # bollards and sign posts at the curb
+            s = s0 + rx.uniform(0, scape.bollard_spacing_m[1])
+            while s < s1:
+                if free(s, 2.0):
+                    T = _pose(route, s, side * (edge + 0.25))
+                    b.add_static(M.PartMesh.build([(M.cylinder(0.06, 1.0, (0, 0, 0.5 + h), segments=8),
+                                                    Material.METAL, M.PART_BODY)]), T, "bollard")
+                s += max(rx.uniform(*scape.bollard_spacing_m), 0.5)
         # parked cars in the parking lane (labelled Car, static)
         s = s0 + rng.uniform(0, 6)
         while s < s1:
@@ -140,7 +204,7 @@ def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: fl
                              size=(length, width, height), labelled=True)
             s += length + rng.uniform(0.8, 6.0)
         # a bicycle rack with parked bicycles, sometimes
-        for _ in range(rng.integers(0, 3)):
+        for _ in range(rng.integers(*scape.bicycle_racks_per_side)):
             s = rng.uniform(s0, s1)
             if not free(s, 5.0):
                 continue
@@ -166,6 +230,29 @@ def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: fl
             b.planes.append(ReflectingPlane(point=T[:3, 3] + 0.04 * T[:3, 1], normal=T[:3, 1].copy(),
                                             center=T[:3, 3] + np.array([0, 0, 0.75]),
                                             half_extent=np.array([20.0, 0.175]), along=T[:3, 0].copy()))
+
+
+def add_ground_reflection(b: SceneBuilder, scape: Streetscape, extent_m: float = 2000.0) -> None:
+    """The road as a reflector: a horizontal plane at z = 0 whose double bounce mirrors every
+    target under the road (the image-source ghost at negative elevation), ``scape.ground_bounce_loss_db``."""
+    if scape.ground_bounce_loss_db is None:
+        return
+    b.planes.append(ReflectingPlane(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]), center=np.zeros(3),
+                                    half_extent=np.array([extent_m, extent_m]), along=np.array([1.0, 0.0, 0.0]),
+                                    loss_db=float(scape.ground_bounce_loss_db)))
+
+
+def _facade(b: SceneBuilder, route: Route, mid: float, side: int, offset: float, length: float, height: float,
+            mat: int) -> None:
+    """A building block of ``length`` x 1 m x ``height`` whose street face is ``offset`` from the
+    centreline on ``side``, at station ``mid``; its face is a reflecting plane for ghosts."""
+    T = _pose(route, mid, side * (offset + 0.5))
+    mesh = M.PartMesh.build([(M.box((length, 1.0, height), (0, 0, height / 2)), mat, M.PART_BODY)])
+    b.add_static(mesh, T, "facade")
+    normal = -side * T[:3, 1]  # facing the street
+    b.planes.append(ReflectingPlane(point=T[:3, 3] + normal * 0.5, normal=normal,
+                                    center=T[:3, 3] + normal * 0.5 + np.array([0, 0, height / 2]),
+                                    half_extent=np.array([length / 2, height / 2]), along=T[:3, 0].copy()))
 
 
 # --- actors ---------------------------------------------------------------------------------
@@ -273,35 +360,68 @@ def scenario_rng(seed: int, sequence: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, 0)))
 
 
+def streetscape_rng(seed: int, sequence: int) -> np.random.Generator:
+    """The stream of what a :class:`Streetscape` adds to the streets: ``spawn_key=(sequence, 0, 0, 1)``
+    (apart from the scene's own stream, so that the rest of the scene does not move)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sequence, 0, 0, 1)))
+
+
+def _layout(overrides: dict | None, **preset) -> StreetLayout:
+    """The preset's street cross-section, with ``overrides`` (a dict of StreetLayout fields) applied."""
+    try:
+        return StreetLayout(**{**preset, **(overrides or {})})
+    except TypeError as err:
+        raise ValueError(f"street: {err}; allowed keys: {', '.join(StreetLayout.__dataclass_fields__)}") from None
+
+
+def _streetscape(value) -> Streetscape:
+    if value is None:
+        return Streetscape()
+    if isinstance(value, Streetscape):
+        return value
+    if isinstance(value, dict):
+        try:
+            return Streetscape(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+        except TypeError as err:
+            raise ValueError(f"streetscape: {err}; allowed keys: {', '.join(Streetscape.__dataclass_fields__)}") from None
+    raise ValueError(f"streetscape must be a Streetscape or a dict of its fields, got {type(value).__name__}")
+
+
 def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors: int = 4,
-             sequence: int = 0) -> Scenario:
+             sequence: int = 0, streetscape: Streetscape | dict | None = None,
+             street: dict | None = None) -> Scenario:
     """Ego at a constant ``speed_kmh`` down a straight urban street with parked cars, poles and a
     few moving actors: the situation of the paper's Fig. 2."""
     rng = scenario_rng(seed, sequence)
-    layout = StreetLayout(lanes_per_direction=1)
+    layout = _layout(street, lanes_per_direction=1)
     route = Route((-60.0, 0.0), 0.0, [(400.0, 0.0)])
     ego_s = 60.0
     v = speed_kmh * KMH
     ego = _ego(route, SpeedProfile(v), ego_s, layout.lane_center(0))
     b = SceneBuilder(ego, duration)
-    build_street(b, rng, route, 0.0, ego_s + v * duration + 130, layout, parked_density=0.6)
+    scape = _streetscape(streetscape)
+    build_street(b, rng, route, 0.0, ego_s + v * duration + 130, layout, parked_density=0.6,
+                 scape=scape, extra_rng=streetscape_rng(seed, sequence))
+    add_ground_reflection(b, scape)
     n_on = actors // 2
     _populate_street(b, rng, route, layout, 0.0, ego_s + v * duration + 120, ego_s, duration, 1, n_on,
                      max(0, actors - n_on - 2), 1, v)
     return b.build("straight", seed, duration, ego)
 
 
-def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
+def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0,
+          streetscape: Streetscape | dict | None = None, street: dict | None = None) -> Scenario:
     """Mixed traffic on a two-lane-per-direction street with two turns; the ego speeds up, slows
     for the turns and may stop; 10-30 actors (cars, lane changes, oncoming traffic, cyclists,
     pedestrians walking and crossing)."""
     rng = scenario_rng(seed, sequence)
-    layout = StreetLayout(lanes_per_direction=2, lane_width=3.2)
+    layout = _layout(street, lanes_per_direction=2, lane_width=3.2)
     first = rng.uniform(40, 90)
     turn1 = rng.choice([-1.0, 1.0]) * np.pi / 2
     turn2 = rng.choice([-1.0, 1.0]) * rng.uniform(np.pi / 6, np.pi / 2)
     segs = [(60.0 + first, 0.0), (55.0, turn1), (rng.uniform(50, 90), 0.0), (50.0, turn2), (300.0, 0.0)]
     route = Route((-60.0, 0.0), 0.0, segs)
+    scape = _streetscape(streetscape)
     ego_s = 60.0
     v_cruise = rng.uniform(20, 32) * KMH
     v_turn = rng.uniform(12, 18) * KMH
@@ -315,7 +435,9 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence
     s_end = ego_s + 35 * KMH * duration + 130
     ego = _ego(route, SpeedProfile(v_turn, changes), ego_s, layout.lane_center(0))
     b = SceneBuilder(ego, duration)
-    build_street(b, rng, route, 0.0, s_end, layout, parked_density=0.45, guard_rail=bool(rng.random() < 0.5))
+    build_street(b, rng, route, 0.0, s_end, layout, parked_density=0.45, guard_rail=bool(rng.random() < 0.5),
+                 scape=scape, extra_rng=streetscape_rng(seed, sequence))
+    add_ground_reflection(b, scape)
     n = int(rng.integers(10, 31)) if actors is None else int(actors)
     n_same = max(1, int(round(0.3 * n)))
     n_on = max(1, int(round(0.3 * n)))
@@ -326,11 +448,12 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence
     return b.build("urban", seed, duration, ego)
 
 
-def intersection(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0) -> Scenario:
+def intersection(seed: int, duration: float = 20.0, actors: int | None = None, sequence: int = 0,
+                 streetscape: Streetscape | dict | None = None, street: dict | None = None) -> Scenario:
     """The ego approaches a four-way junction, slows and turns (left or right) into the crossing
     street while crossing traffic and pedestrians pass."""
     rng = scenario_rng(seed, sequence)
-    layout = StreetLayout(lanes_per_direction=1)
+    layout = _layout(street, lanes_per_direction=1)
     turn = rng.choice([-1.0, 1.0]) * np.pi / 2
     approach = rng.uniform(40, 60)  # metres from the ego start to the turn entry
     ego_d = layout.lane_center(0)
@@ -344,8 +467,12 @@ def intersection(seed: int, duration: float = 20.0, actors: int | None = None, s
     half = layout.facade_offset + 2.0
     b = SceneBuilder()
     x_main = 100.0 + x_cross  # station of the junction on the main street
-    build_street(b, rng, main, 0.0, 350.0, layout, gaps=[(x_main - half, x_main + half)], parked_density=0.4)
-    build_street(b, rng, cross, 100.0, 400.0, layout, gaps=[(250.0 - half, 250.0 + half)], parked_density=0.4)
+    scape, extra = _streetscape(streetscape), streetscape_rng(seed, sequence)
+    build_street(b, rng, main, 0.0, 350.0, layout, gaps=[(x_main - half, x_main + half)], parked_density=0.4,
+                 scape=scape, extra_rng=extra)
+    build_street(b, rng, cross, 100.0, 400.0, layout, gaps=[(250.0 - half, 250.0 + half)], parked_density=0.4,
+                 scape=scape, extra_rng=extra)
+    add_ground_reflection(b, scape)
     v_app = rng.uniform(25, 35) * KMH
     v_turn = rng.uniform(10, 15) * KMH
     t_turn = approach / v_app

@@ -62,10 +62,12 @@ class RadarReturns:
 
 @dataclass
 class ReflectingPlane:
-    """A large flat reflector (facade, guard rail) for multipath ghosts, world frame."""
+    """A large flat reflector (facade, guard rail, the ground) for multipath ghosts, world frame."""
 
     point: np.ndarray  # (3,) a point on the plane
     normal: np.ndarray  # (3,) unit normal
     center: np.ndarray  # (3,) centre of the reflecting patch
-    half_extent: np.ndarray  # (2,) half length along the plane (horizontal), half height
-    along: np.ndarray  # (3,) unit horizontal direction in the plane
+    half_extent: np.ndarray  # (2,) half extents along ``along`` and along normal x along
+    along: np.ndarray  # (3,) unit direction in the plane (horizontal for walls)
+    # two-way loss of the double bounce off this surface (dB); None: the radar's ghost_loss_db
+    loss_db: float | None = None
