@@ -148,7 +148,7 @@ class Simulator:
             "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
             "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
             "odometry": odo, "labels": self.label_config, "lidar_config": self.lidar.config,
-            "radar_rays": self.radar_rays, "radar": self.radar_model.config,
+            "radar_rays": self.radar_rays, "radar": self.radar_model.config.to_dict(),
             "raycaster": raycaster, "scenario_options": scenario_options,
             "rig": {"T_ego_lidar": self.rig.T_ego_lidar, "T_camera_lidar": self.rig.T_camera_lidar,
                     "T_camera_radar": self.rig.T_camera_radar, "P2": self.rig.P2},

@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ...frame import STATIC
+from .cfar import CellAveragingCfar, InterferenceMap, beam_key
 from .config import RadarConfig
 
 _DEG = math.pi / 180.0
@@ -37,8 +38,10 @@ class SeenReturns:
     object_index: np.ndarray
     v_true: np.ndarray  # exact radial velocity (micro-Doppler included when on)
     v_meas: np.ndarray  # the same, aliased when aliasing is on
-    sigma: np.ndarray  # RCS of the ray (m^2)
-    power: np.ndarray  # received power / loop gain: sigma G_ant / R^4
+    sigma: np.ndarray  # RCS of the ray inside its own range cell (m^2)
+    power: np.ndarray  # received power in its own range cell / loop gain: share sigma_ray G_ant / R^4
+    echo: np.ndarray  # received power of the whole footprint / loop gain (power / share)
+    extent: np.ndarray  # range interval its footprint covers (m; 0: a point)
 
     def __len__(self) -> int:
         return len(self.r)
@@ -67,6 +70,7 @@ class Cells:
     true_v: np.ndarray
     object_index: np.ndarray
     n_returns: np.ndarray
+    interference: np.ndarray  # CFAR interference estimate of the cell (noise units; 1 = noise only)
     v_point: np.ndarray | None = None  # (C, 3) mean point velocity, radar frame (for ghosts)
     v_sensor: np.ndarray | None = None  # (3,) radar velocity, radar frame (for ghosts)
 
@@ -76,7 +80,7 @@ class Cells:
     @classmethod
     def empty(cls, v_point: bool, v_sensor) -> "Cells":
         z3, z0, zi = np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
-        return cls(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z3 if v_point else None, v_sensor)
+        return cls(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z0, z3 if v_point else None, v_sensor)
 
     def concatenate(self, other: "Cells") -> "Cells":
         """These cells followed by ``other`` (``v_sensor`` is this scan's, shared)."""
@@ -97,6 +101,20 @@ class CellGrid:
         self.config = c = config
         self.du = c.az_res_deg * _DEG  # cell width in sin(az) (= az resolution at boresight)
         self.dv = c.el_res_deg * _DEG  # cell width in sin(el)
+        self.cfar = CellAveragingCfar(c)
+
+    def bins(self, r, v_meas, sin_az, sin_el) -> list[np.ndarray]:
+        """Range, Doppler, azimuth and elevation bin of each point (int64; the Doppler bins of an
+        aliasing radar are ``[0, 2 v_max / v_res)``)."""
+        c = self.config
+        if c.has_aliasing:
+            n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))
+            d_bin = np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1)
+        else:
+            d_bin = np.floor(v_meas / c.v_res_mps).astype(np.int64)
+        return [np.floor(r * (1.0 / c.range_res_m)).astype(np.int64), d_bin,
+                np.floor(sin_az * (1.0 / self.du)).astype(np.int64),
+                np.floor(sin_el * (1.0 / self.dv)).astype(np.int64)]
 
     @property
     def n_cells(self) -> float:
@@ -108,9 +126,17 @@ class CellGrid:
         n_d = 2.0 * c.v_max_mps / c.v_res_mps
         return n_r * n_a * n_e * n_d
 
+    def beams_and_ranges(self, xyz: np.ndarray, v_meas: np.ndarray):
+        """CFAR beam keys and range bins of cells at ``xyz`` (radar frame) with radial velocity ``v_meas``."""
+        r = np.linalg.norm(xyz, axis=1)
+        rho = np.hypot(xyz[:, 0], xyz[:, 1])
+        b = self.bins(r, v_meas, xyz[:, 1] / np.maximum(rho, 1e-300), xyz[:, 2] / np.maximum(r, 1e-300))
+        return beam_key(b[1], b[2], b[3]), b[0]
+
     def merge(self, seen: SeenReturns, body_xyz: np.ndarray, loop_gain: float, v_point: np.ndarray | None,
-              v_sensor: np.ndarray | None, need_v_point: bool) -> Cells:
-        """The candidate cells of one scan's seen returns.
+              v_sensor: np.ndarray | None, need_v_point: bool) -> tuple[Cells, InterferenceMap | None]:
+        """The candidate cells of one scan's seen returns, and the scan's CFAR interference map
+        (the echoes of every return, by beam; None without CFAR).
 
         Returns are grouped by (cell, object) with one sort of integer keys: STATIC returns share
         one object (their body_xyz is the world frame). A cell's power is the sum of its groups'
@@ -126,8 +152,10 @@ class CellGrid:
         c = self.config
         n = len(seen)
         if n == 0:
-            return Cells.empty(need_v_point, v_sensor)
+            return Cells.empty(need_v_point, v_sensor), None
         x, y, z, w = seen.x, seen.y, seen.z, seen.power
+        instance, object_index, v_true, v_meas = seen.instance, seen.object_index, seen.v_true, seen.v_meas
+        bins = self.bins(seen.r, v_meas, y / np.maximum(seen.rho, 1e-300), z * seen.inv_r)
         if not c.has_merging:
             xyz = np.column_stack([x, y, z])
             if v_point is not None:
@@ -135,23 +163,14 @@ class CellGrid:
             elif need_v_point:  # velocity along the line of sight: exact for static points
                 u = xyz * seen.inv_r[:, None]
                 v_point = u * (seen.v_true + u @ v_sensor)[:, None]
+            imap, z_int = self._interference(seen, bins, loop_gain, np.arange(n))  # each return its own cell
             return Cells(xyz, seen.v_meas, loop_gain * w, seen.sigma, seen.instance, xyz.copy(),
                          seen.select(body_xyz, np.float64).copy(), seen.v_true, seen.object_index,
-                         np.ones(n, np.int64), v_point, v_sensor)
+                         np.ones(n, np.int64), z_int, v_point, v_sensor), imap
 
-        instance, object_index, v_true, v_meas = seen.instance, seen.object_index, seen.v_true, seen.v_meas
         # Integer cell key per return: range x Doppler x sin(az) x sin(el) bins (spans of this
         # scan), range and Doppler leading so that each range-Doppler pair is one run of cells.
-        sin_az = y / np.maximum(seen.rho, 1e-300)
-        if c.has_aliasing:
-            n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))
-            d_bin = np.minimum(np.floor((v_meas + c.v_max_mps) / c.v_res_mps).astype(np.int64), n_d - 1)
-        else:
-            d_bin = np.floor(v_meas / c.v_res_mps).astype(np.int64)
-        bins = [np.floor(seen.r * (1.0 / c.range_res_m)).astype(np.int64), d_bin,
-                np.floor(sin_az * (1.0 / self.du)).astype(np.int64),
-                np.floor(z * seen.inv_r * (1.0 / self.dv)).astype(np.int64),
-                np.where(instance == STATIC, -1, object_index)]  # the object: STATIC returns share one
+        bins = bins + [np.where(instance == STATIC, -1, object_index)]  # the object: STATIC returns share one
         key = np.zeros(n, np.int64)
         span = []
         for b in bins:
@@ -216,11 +235,25 @@ class CellGrid:
         # the first return of each dominant group (instance and object are shared; STATIC cells
         # take the object of their first return), whatever order the sort left equal keys in
         rep = np.minimum.reduceat(order, gstart)[dom[kept]]
+        # CFAR of each kept cell in its beam, against the echoes of every return (a return of the
+        # cell gives its bins)
+        imap, z_int = self._interference(seen, bins, loop_gain, order[gstart[cstart[kept]]])
         return Cells(
             xyz=cxyz, v=csum(wc * v_meas[in_cell]) / cw, snr=loop_gain * cw, rcs=csum(seen.sigma[in_cell]),
             instance=instance[rep], true_xyz=true_xyz, body_xyz=body_cell, true_v=dsum(wd * v_true[in_dom]) / dw,
-            object_index=object_index[rep], n_returns=np.bincount(rc, minlength=n_k),
-            v_point=cell_v_point, v_sensor=v_sensor)
+            object_index=object_index[rep], n_returns=np.bincount(rc, minlength=n_k), interference=z_int,
+            v_point=cell_v_point, v_sensor=v_sensor), imap
+
+    def _interference(self, seen: SeenReturns, bins: list[np.ndarray], loop_gain: float, rows: np.ndarray):
+        """The scan's CFAR interference map (every return's echo spread over its footprint's range
+        interval, by beam) and the interference of the cells of returns ``rows``."""
+        if not self.cfar.on:
+            return None, np.ones(len(rows))
+        beams = beam_key(bins[1], bins[2], bins[3])
+        half = 0.5 * seen.extent
+        imap = InterferenceMap.build(beams, seen.r - half, seen.r + half, loop_gain * seen.echo,
+                                     self.config.range_res_m)
+        return imap, self.cfar.interference(imap, beams[rows], bins[0][rows])
 
 
 # --- grouping helpers (runs of equal keys in sorted arrays) --------------------------------------

@@ -49,16 +49,22 @@ class MaterialRCS(Config):
 
 
 def default_materials() -> dict[int, MaterialRCS]:
-    """The RCS-density table of the ``vod`` preset (see ``docs/radar.md`` for the reasoning)."""
+    """The RCS-density table of the ``vod`` preset (see ``docs/radar.md`` for the reasoning).
+
+    The levels put a car at 7-27 dBsm over its aspects (10-20 dBsm measured at 77 GHz), a lamp post
+    near 10 dBsm and a pedestrian at -4..-10 dBsm; the overall level (all but ``human``) is
+    11 dB above this project's first table, which made cars -5 dBsm at oblique aspects and VoD's
+    reported RCS 9 dB brighter than ours.
+    """
     return {
-        Material.ROAD: MaterialRCS(-26.0, 1.0),  # asphalt: sigma0 = gamma cos^2: -47..-55 dB at 2-5 deg grazing
-        Material.SIDEWALK: MaterialRCS(-17.0, 1.0),  # paving stones, rougher than asphalt
-        Material.CONCRETE: MaterialRCS(-11.0, 1.0, 8.0, 6.0),  # facades, curbs: specular at normal
-        Material.GLASS: MaterialRCS(-18.0, 1.0, 10.0, 4.0),  # smooth: weak diffuse, sharp specular
-        Material.METAL: MaterialRCS(-8.0, 1.0, 9.0, 10.0),  # car bodies (curved), poles, rails
-        Material.VEGETATION: MaterialRCS(-14.0, 0.0),  # volume scattering, no angular trend
+        Material.ROAD: MaterialRCS(-15.0, 1.0),  # asphalt / brick pavers: sigma0 = g cos^2, -45 dB at 3 deg grazing
+        Material.SIDEWALK: MaterialRCS(-6.0, 1.0),  # paving stones, rougher than asphalt
+        Material.CONCRETE: MaterialRCS(0.0, 1.0, 19.0, 6.0),  # facades (brick), curbs: specular at normal
+        Material.GLASS: MaterialRCS(-7.0, 1.0, 21.0, 4.0),  # smooth: weak diffuse, sharp specular
+        Material.METAL: MaterialRCS(3.0, 1.0, 20.0, 10.0),  # car bodies (curved), poles, rails
+        Material.VEGETATION: MaterialRCS(-3.0, 0.0),  # volume scattering, no angular trend
         Material.HUMAN: MaterialRCS(-7.0, 1.0, -3.0, 15.0),  # water-rich body: pedestrian ~ -8 dBsm
-        Material.BICYCLE: MaterialRCS(-2.0, 0.0),  # thin tubes and spokes scatter at any angle
+        Material.BICYCLE: MaterialRCS(9.0, 0.0),  # thin tubes and spokes scatter at any angle: ~0-5 dBsm
     }
 
 
@@ -90,8 +96,9 @@ class RadarConfig(Config):
 
     Sources: [M] MATLAB ``radarDataGenerator`` driving defaults; [V] VoD data and maintainers
     (``docs/datasets.md``); [A] Continental ARS548 data sheet (the nearest published
-    3+1D radar; the FRGen21's resolutions are not published); [T] tuned in this project so that
-    ``urban`` scans look like VoD's. The full table with reasons is in ``docs/radar.md``.
+    3+1D radar; the FRGen21's resolutions are not published); [P] physics; [F] calibrated against
+    the real VoD scans with ``radsim fidelity`` (``benchmarks/results/fidelity_vod.md``). The full
+    table with reasons, and what three real scans can and cannot pin down, is in ``docs/radar.md``.
 
     Presets: ``vod`` (the defaults) and ``ideal`` (no noise, no clutter, no merging, no limits:
     every return becomes exactly one detection with its exact position, radial velocity and
@@ -112,14 +119,22 @@ class RadarConfig(Config):
     swerling: int = 1  #: 1: fluctuating (exponential power, scan to scan); 0: steady
     pd_ref: float = 0.9  #: detection probability of the reference target [M]
     rcs_ref_dbsm: float = 0.0  #: reference RCS, dBsm [M]
-    range_ref_m: float = 50.0  #: reference range, m [T: ~300 points/scan on urban; M uses 100 m]
+    range_ref_m: float = 150.0  #: reference range, m [F: a 10 dBsm car at Pd 0.9 to ~270 m; M uses 100 m]
     false_alarm_rate: float = 1e-7  #: Pfa per resolution cell [M range 1e-7..1e-3; T]
-    has_antenna_pattern: bool = True  #: two-way gain cos^n(az) cos^n(el)
-    antenna_pattern_exponent: float = 2.0  #: n (one cos per way, patch elements)
+    has_antenna_pattern: bool = True  #: two-way gain of Gaussian element beams (antenna.py)
+    az_beamwidth_deg: float = 33.0  #: one-way -3 dB full width of the Tx / Rx beams in azimuth, deg
+    el_beamwidth_deg: float = 15.0  #: the same in elevation, deg
+    has_near_range_noise: bool = True  #: phase noise of the Tx leakage raises the noise floor near range
+    near_noise_corner_m: float = 20.0  #: m; range where it equals the thermal noise
+    near_noise_exponent: float = 1.5  #: its fall-off with range (10 m dB per decade)
+    has_range_spread: bool = True  #: a ray's footprint on an oblique surface spans several range cells
+    has_cfar: bool = True  #: threshold follows the interference of the training cells (cfar.py)
+    cfar_training_cells: int = 8  #: range cells averaged on either side of a cell
+    cfar_guard_cells: int = 2  #: range cells left out on either side (the target's own spread)
 
     # --- resolution cells -----------------------------------------------------------------------
     has_merging: bool = True  #: False: every return is its own detection
-    max_angles_per_rd_cell: int | None = 1  #: angle peaks resolved per range-Doppler cell [T]; None = any
+    max_angles_per_rd_cell: int | None = 2  #: angle peaks resolved per range-Doppler cell [F]; None = any
     angle_sidelobe_db: float = 25.0  #: dB; weaker angle cells of the same range-Doppler cell are masked [T]
     range_res_m: float = 0.22  #: m [A]
     az_res_deg: float = 1.2  #: deg at boresight, widens as 1/cos(az) [A: 1.2 deg, 1.68 deg at 45 deg]
@@ -141,7 +156,7 @@ class RadarConfig(Config):
     # --- clutter --------------------------------------------------------------------------------
     has_false_alarms: bool = True
     has_ghosts: bool = True
-    ghost_loss_db: float = 10.0  #: dB, two wall bounces, ~5 dB each at 77 GHz
+    ghost_loss_db: float = 30.0  #: dB, two bounces off a rough wall (a plane's own loss_db overrides it)
     ghost_min_plane_distance_m: float = 0.5  #: m; radar and target must be this far in front of the plane
 
     # --- reporting ------------------------------------------------------------------------------
@@ -156,7 +171,8 @@ class RadarConfig(Config):
     def _preset_table(cls) -> dict[str, dict]:
         return {
             "vod": {},
-            "ideal": dict(has_fov_limits=False, has_detection_loss=False, has_antenna_pattern=False,
+            "ideal": dict(has_fov_limits=False, has_detection_loss=False, has_antenna_pattern=False, has_cfar=False,
+                          has_range_spread=False, has_near_range_noise=False,
                           has_merging=False, max_angles_per_rd_cell=None, has_noise=False, has_aliasing=False,
                           has_micro_doppler=False, has_false_alarms=False, has_ghosts=False, max_reports=None),
         }
@@ -164,7 +180,7 @@ class RadarConfig(Config):
     def validate(self) -> None:
         """Raise :class:`~radsim.config.ConfigError` naming the parameter and what is allowed."""
         positive = ("az_fov_deg", "el_fov_deg", "range_max_m", "range_res_m", "az_res_deg", "el_res_deg",
-                    "v_res_mps", "v_max_mps", "range_ref_m")
+                    "v_res_mps", "v_max_mps", "range_ref_m", "az_beamwidth_deg", "el_beamwidth_deg")
         for name in positive:
             v = getattr(self, name)
             require(bool(np.isfinite(v) and v > 0), name, f"must be > 0, got {v!r}")
@@ -178,10 +194,15 @@ class RadarConfig(Config):
         require(self.swerling in (0, 1), "swerling", f"must be 0 or 1, got {self.swerling!r}")
         require(self.max_reports is None or self.max_reports >= 0, "max_reports",
                 f"must be >= 0 or None, got {self.max_reports!r}")
+        require(int(self.cfar_training_cells) == self.cfar_training_cells and self.cfar_training_cells >= 1,
+                "cfar_training_cells", f"must be an integer >= 1, got {self.cfar_training_cells!r}")
+        require(int(self.cfar_guard_cells) == self.cfar_guard_cells, "cfar_guard_cells",
+                f"must be an integer >= 0, got {self.cfar_guard_cells!r}")
         require(self.max_angles_per_rd_cell is None or self.max_angles_per_rd_cell >= 1, "max_angles_per_rd_cell",
                 f"must be >= 1 or None, got {self.max_angles_per_rd_cell!r}")
         for name in ("range_bias_fraction", "az_bias_fraction", "el_bias_fraction", "v_bias_fraction",
-                     "ghost_min_plane_distance_m", "antenna_pattern_exponent"):
+                     "ghost_min_plane_distance_m", "cfar_guard_cells", "near_noise_corner_m",
+                     "near_noise_exponent"):
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)!r}")
         for code, mat in self.materials.items():
             require(isinstance(code, (int, np.integer)) and code >= 0, "materials",

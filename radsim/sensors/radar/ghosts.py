@@ -7,7 +7,8 @@ radar -> wall -> target -> wall -> radar path appears at ``P'`` with range
 where the line from the radar to ``P'`` crosses the plane, lies inside the reflecting patch. Its
 Doppler is ``d . v_P - u' . v_radar`` with ``u'`` the unit vector to ``P'`` and ``d`` the unit
 vector from the radar's mirror image to ``P`` (the time derivative of ``|P'|``). The RCS is
-attenuated by ``ghost_loss_db``. Occlusion of the bounce paths is not modelled.
+attenuated by the plane's own ``loss_db`` (the two bounces' reflection losses), else the radar's
+``ghost_loss_db``. Occlusion of the bounce paths is not modelled.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import numpy as np
 from ...frame import GHOST
 from ...geometry import inv_T
 from ..returns import ReflectingPlane
+from .antenna import AntennaPattern
 from .cells import Cells
 from .config import RadarConfig
 from .measurement import alias
@@ -32,11 +34,13 @@ class GhostModel:
         config: the radar's configuration (FoV, range limits, ``ghost_loss_db``, ...).
         loop_gain: the radar equation's constant (linear).
         min_snr: expected SNR below which a candidate is skipped (the SNR of Pd = 1e-6; 0 keeps all).
+        antenna: the radar's antenna pattern (a ghost is received from its mirror direction).
     """
 
-    def __init__(self, config: RadarConfig, loop_gain: float, min_snr: float):
+    def __init__(self, config: RadarConfig, loop_gain: float, min_snr: float, antenna: AntennaPattern):
         self.config = c = config
         self.loop_gain = loop_gain
+        self.antenna = antenna
         self.min_snr = min_snr
         # FoV edges widened by 1e-9 rad, as for the returns
         self._cos_az_fov = math.cos(c.az_fov_deg * _DEG + 1e-9)
@@ -50,20 +54,21 @@ class GhostModel:
             return None
         T_rw = np.eye(4) if T_world_radar is None else inv_T(np.asarray(T_world_radar, dtype=np.float64))
         R, t = T_rw[:3, :3], T_rw[:3, 3]
-        loss = 10.0 ** (-c.ghost_loss_db / 10.0)
         dmin = c.ghost_min_plane_distance_m
+        # planes in the radar frame, stacked: (L, 3) normals etc., (L,) linear losses
+        n_w, p0_w, ctr_w, along_w, up_w, half, loss_db = self._plane_stack(planes)
+        loss = 10.0 ** (-np.where(np.isnan(loss_db), c.ghost_loss_db, loss_db) / 10.0)
         # A ghost's expected SNR is at most LoopGain * rcs * loss / |P'|^4 (antenna gain <= 1):
         # candidates below the SNR of Pd = 1e-6 are skipped (~1e-6 ghosts lost per candidate).
         min_snr = self.min_snr
-        strength = self.loop_gain * cells.rcs * loss  # = bound * R'^4
+        loss_max = loss.max()
+        strength = self.loop_gain * cells.rcs * loss_max  # >= bound * R'^4 for every plane
         r_cell = np.linalg.norm(cells.xyz, axis=1)
         src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)
         if len(src) == 0:
             return None
         P_all = cells.xyz[src]
         v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
-        # planes in the radar frame, stacked: (L, 3) normals etc.
-        n_w, p0_w, ctr_w, along_w, up_w, half = self._plane_stack(planes)
         n = n_w @ R.T
         p0 = p0_w @ R.T + t
         ctr = ctr_w @ R.T + t
@@ -83,12 +88,12 @@ class GhostModel:
                 live &= on_plane @ g + np.abs(along @ g) * half[:, 0] + np.abs(up @ g) * half[:, 1] >= 0.0
         if not live.any():
             return None
-        n, ctr, along, up, half, s0 = n[live], ctr[live], along[live], up[live], half[live], s0[live]
+        n, ctr, along, up, half, s0, loss = n[live], ctr[live], along[live], up[live], half[live], s0[live], loss[live]
         S = P_all @ n.T + s0  # (C', L) signed distance of each cell from each plane
         # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
         r2 = np.einsum("ik,ik->i", P_all, P_all)
         R2g = r2[:, None] + 4.0 * s0 * S
-        ok = (S * np.sign(s0) >= dmin) & (strength[src][:, None] >= min_snr * R2g ** 2)
+        ok = (S * np.sign(s0) >= dmin) & (strength[src][:, None] * (loss / loss_max) >= min_snr * R2g ** 2)
         # specular point lam * P' with lam = s0 / (s0 + sP), inside the patch; in-plane coordinates
         # of P' are those of P (P' - P is along n)
         lam = s0 / (s0 + S)
@@ -108,25 +113,24 @@ class GhostModel:
         k = np.flatnonzero(keep)
         if len(k) == 0:
             return None
-        rows, img, P, nl, s0k = src[ci[k]], img[k], P[k], nl[k], s0[li[k]]
+        rows, img, P, nl, s0k, lossk = src[ci[k]], img[k], P[k], nl[k], s0[li[k]], loss[li[k]]
         rg = np.linalg.norm(img, axis=1)
         d = P + 2.0 * s0k[:, None] * nl  # from the radar's mirror image (-2 s0 n) to P
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         v_true = np.einsum("ik,ik->i", d, cells.v_point[rows]) - (img / rg[:, None]) @ v_s
-        rcs = cells.rcs[rows] * loss
-        snr = self.loop_gain * rcs / rg ** 4
-        if c.has_antenna_pattern:
-            snr *= np.power(np.abs(img[:, 0]) / rg, c.antenna_pattern_exponent)
+        rcs = cells.rcs[rows] * lossk
+        snr = self.loop_gain * rcs / rg ** 4 * self.antenna.gain_at(img[:, 0], img[:, 1], img[:, 2], rg)
         v_meas = alias(v_true, c.v_max_mps) if c.has_aliasing else v_true
         k = len(rows)
         return Cells(xyz=img, v=v_meas, snr=snr, rcs=rcs, instance=np.full(k, GHOST, np.int64),
                      true_xyz=img.copy(), body_xyz=np.full((k, 3), np.nan), true_v=v_true,
                      object_index=np.full(k, -1, np.int64), n_returns=cells.n_returns[rows],
-                     v_point=None, v_sensor=cells.v_sensor)
+                     interference=np.ones(k), v_point=None, v_sensor=cells.v_sensor)
 
     def _plane_stack(self, planes: list[ReflectingPlane]):
         """World-frame (L, 3) unit normals, points, centres, unit along vectors (made exactly
-        orthogonal to the normals), up vectors (normal x along) and (L, 2) half extents.
+        orthogonal to the normals), up vectors (normal x along), (L, 2) half extents and (L,)
+        losses in dB (NaN: the radar's default).
 
         Stacked once per planes list: a scenario's planes are the same every scan, and stacking
         tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the key holds
@@ -142,6 +146,7 @@ class GhostModel:
             along -= np.einsum("lk,lk->l", along, n)[:, None] * n  # exactly in the plane
             along /= np.linalg.norm(along, axis=1, keepdims=True)
             stack.insert(4, np.cross(n, along))  # up: the patch's second in-plane axis
+            stack.append(np.array([np.nan if pl.loss_db is None else float(pl.loss_db) for pl in planes]))
             self._plane_cache = cached = (key, stack)
         return cached[1]
 

@@ -5,17 +5,21 @@ module of this package and every parameter is a field of :class:`RadarConfig` (d
 and reasons in ``docs/radar.md``). The statistics follow MATLAB's ``radarDataGenerator``:
 
 1. **Field of view**: returns outside the azimuth / elevation FoV or the range limits are dropped.
-2. **Received power** (:mod:`.rcs`): each ray's RCS (material density at its incidence times its
-   footprint ``R^2 dOmega``) through the radar equation ``sigma G_ant / R^4``, with a two-way
-   antenna pattern ``G_ant = cos^n(az) cos^n(el)``; Doppler (plus micro-Doppler) per return.
+2. **Received power** (:mod:`.rcs`, :mod:`.antenna`): each ray's RCS (material density at its
+   incidence times its footprint ``R^2 dOmega``) through the radar equation ``sigma G / R^4`` with
+   the two-way antenna gain ``G(az, el)`` of Gaussian element beams; Doppler (plus micro-Doppler)
+   per return. A ray hitting a surface obliquely has a footprint spanning the range interval
+   :func:`footprint_extent`: its own range cell holds ``range_res / L`` of its power.
 3. **Resolution cells** (:mod:`.cells`): returns in one range x Doppler x sin(az) x sin(el) cell
    add their power and become one candidate at the power-weighted position, owned by the object
    bringing most power; angle finding keeps a few angle cells per range-Doppler cell.
 4. **Multipath ghosts** (:mod:`.ghosts`): image-source mirror images of the cells across the
-   reflecting planes where the bounce path is geometrically valid.
-5. **Detection** (:mod:`.statistics`): the cell's echo (Swerling 1 or 0) plus unit noise,
-   square-law detected against ``-ln(Pfa)``, with ``LoopGain`` set so that a reference RCS at a
-   reference range is detected with the reference probability. Reported RCS and SNR are the
+   reflecting planes (facades, the road) where the bounce path is geometrically valid.
+5. **Detection** (:mod:`.statistics`, :mod:`.cfar`): the cell's echo (Swerling 1 or 0) plus the
+   local noise (thermal, raised near the radar by the transmitter's phase noise), square-law
+   detected against a cell-averaging CFAR threshold, ``-ln(Pfa)`` times the noise plus the mean
+   echo of the cell's training cells; ``LoopGain`` is set so that a reference RCS at a reference
+   range is detected with the reference probability in noise. Reported RCS and SNR are the
    *measured* ones.
 6. **Measurement noise and aliasing** (:mod:`.measurement`) of the detected cells.
 7. **False alarms**: a Poisson number ``Pfa * n_cells`` of noise detections, uniform over the
@@ -33,12 +37,13 @@ import numpy as np
 from ...frame import FALSE_ALARM, STATIC
 from ...geometry import xyz_from_spherical
 from ..returns import RadarReturns, ReflectingPlane
+from .antenna import AntennaPattern
 from .cells import Cells, CellGrid, SeenReturns
 from .config import RadarConfig
 from .detections import RadarDetections
 from .ghosts import GhostModel
 from .measurement import MeasurementNoise, alias
-from .rcs import RcsModel
+from .rcs import RcsModel, footprint_extent
 from .statistics import detection_probability, loop_gain_db, min_snr_for_pd, square_law_power
 
 _DEG = math.pi / 180.0
@@ -64,11 +69,12 @@ class RadarModel:
         self.loop_gain_db = loop_gain_db(c.pd_ref, c.false_alarm_rate, c.swerling, c.rcs_ref_dbsm, c.range_ref_m)
         self.loop_gain = 10.0 ** (self.loop_gain_db / 10.0)
         self.rcs = RcsModel(c)
+        self.antenna = AntennaPattern(c)
         self.grid = CellGrid(c)
         self.noise = MeasurementNoise(c)
         # expected SNR below which Pd < 1e-6: ghost candidates below it are skipped
         ghost_min_snr = min_snr_for_pd(1e-6, c.false_alarm_rate, c.swerling) if c.has_detection_loss else 0.0
-        self.ghosts = GhostModel(c, self.loop_gain, ghost_min_snr)
+        self.ghosts = GhostModel(c, self.loop_gain, ghost_min_snr, self.antenna)
         # FoV edges widened by 1e-9 rad: rays cast exactly along an edge stay in despite round-off
         self._cos_az_fov = math.cos(c.az_fov_deg * _DEG + 1e-9)
         self._sin_el_fov = math.sin(c.el_fov_deg * _DEG + 1e-9)
@@ -98,12 +104,14 @@ class RadarModel:
         with_ghosts = bool(c.has_ghosts and planes)
         seen = self._seen(returns)  # 1-2: field of view, Doppler, RCS and received power
         v_sensor, v_point = self._velocities(seen, radar_velocity, point_velocity, with_ghosts)
-        cells = self.grid.merge(seen, returns.body_xyz, self.loop_gain, v_point, v_sensor, with_ghosts)  # 3
+        cells, imap = self.grid.merge(seen, returns.body_xyz, self.loop_gain, v_point, v_sensor, with_ghosts)  # 3
         if with_ghosts:
             ghosts = self.ghosts(cells, planes, T_world_radar)  # 4
             if ghosts is not None:
+                if imap is not None:  # a ghost is thresholded against the interference where it appears
+                    ghosts.interference = self.grid.cfar.interference(imap, *self.grid.beams_and_ranges(ghosts.xyz, ghosts.v))
                 cells = cells.concatenate(ghosts)
-        det = self._detect_cells(cells, rng)  # 5-6: detection, measured power, noise, aliasing
+        det = self._detect_cells(cells, rng)  # 5-6: CFAR detection, measured power, noise, aliasing
         if c.has_false_alarms:
             det = RadarDetections.concatenate([det, self._false_alarms(rng)])  # 7
         return self._report(det)  # 8
@@ -138,13 +146,19 @@ class RadarModel:
         # ray RCS = density x footprint R^2 dOmega, dOmega = d_az d_el cos(el)
         sigma = self.rcs.density(sel(returns.material), sel(returns.cos_incidence), cls) \
             * (rng_m * rho) * (returns.ray_az_step * returns.ray_el_step)
-        w = sigma * inv_r ** 4  # received power / loop gain
-        if c.has_antenna_pattern:  # cos(az) cos(el) = x / R
-            g = np.abs(x) * inv_r
-            w *= g * g if c.antenna_pattern_exponent == 2.0 else np.power(g, c.antenna_pattern_exponent)
+        echo = sigma * inv_r ** 4  # received power / loop gain
+        if c.has_antenna_pattern:
+            echo *= self.antenna.gain_at(x, y, z, rng_m)
+        extent = np.zeros(len(rng_m))
+        share = 1.0
+        if c.has_range_spread and len(rng_m):
+            extent = footprint_extent(sel(returns.normal, np.float64), x, y, z, rho, rng_m,
+                                      returns.ray_az_step, returns.ray_el_step)
+            share = np.minimum(1.0, c.range_res_m / np.maximum(extent, 1e-300))
         return SeenReturns(x=x, y=y, z=z, rho=rho, r=rng_m, inv_r=inv_r, index=idx,
                            instance=sel(returns.instance, np.int64), object_index=sel(returns.object_index, np.int64),
-                           v_true=v_true, v_meas=v_meas, sigma=sigma, power=w)
+                           v_true=v_true, v_meas=v_meas, sigma=sigma * share, power=echo * share, echo=echo,
+                           extent=extent)
 
     def _velocities(self, seen: SeenReturns, radar_velocity, point_velocity, needed: bool):
         """The radar's and the returns' velocities (radar frame) for the Doppler of ghosts, or Nones."""
@@ -163,24 +177,41 @@ class RadarModel:
         c = self.config
         snr = cells.snr
         if c.has_detection_loss:
-            power = square_law_power(snr, c.swerling, rng)
-            hit = power > self.threshold
-            snr_meas = np.maximum(power - 1.0, 1e-3)
+            # the square-law draw against the CA-CFAR threshold over the local noise floor (the
+            # thermal threshold in thermal noise alone)
+            noise = self.noise_floor(np.linalg.norm(cells.xyz, axis=1))
+            power = noise * square_law_power(snr / noise, c.swerling, rng)
+            hit = power > self.threshold * (noise + cells.interference - 1.0)
+            snr_meas = np.maximum(power - noise, 1e-3)
+            snr_local = snr / noise  # against the local noise: what the measurement accuracy follows
         else:
             hit = np.ones(len(snr), bool)
-            snr_meas = snr.copy()
+            snr_meas = snr_local = snr.copy()
         idx = np.flatnonzero(hit)
-        xyz, rg, az, el, v = self.noise(cells.xyz[idx], cells.v[idx], snr[idx], rng)
+        xyz, rg, az, el, v = self.noise(cells.xyz[idx], cells.v[idx], snr_local[idx], rng)
         snr_db = 10.0 * np.log10(snr_meas[idx])
         return RadarDetections(
             xyz=xyz, rcs_dbsm=self._measured_rcs_db(snr_db, rg, az, el), v_r=v, instance=cells.instance[idx],
             true_xyz=cells.true_xyz[idx], body_xyz=cells.body_xyz[idx], snr_db=snr_db, true_v_r=cells.true_v[idx],
             object_index=cells.object_index[idx], n_returns=cells.n_returns[idx])
 
+    def noise_floor(self, range_m) -> np.ndarray:
+        """Receiver noise at range ``range_m`` in thermal-noise units: ``1 + (R_c / R)^m``.
+
+        Near the radar the noise floor of an FMCW radar is raised by the phase noise of its
+        transmitter leakage and bumper reflection, which falls off with the beat frequency, i.e.
+        with range (corner range ``R_c = near_noise_corner_m``, slope ``10 m`` dB per decade).
+        """
+        c = self.config
+        r = np.asarray(range_m, dtype=np.float64)
+        if not c.has_near_range_noise:
+            return np.ones(r.shape)
+        return 1.0 + (c.near_noise_corner_m / np.maximum(r, 1e-3)) ** c.near_noise_exponent
+
     def _measured_rcs_db(self, snr_db, rg, az, el) -> np.ndarray:
-        """The radar equation inverted at the measured position: the RCS the radar reports (dBsm)."""
-        g = self.antenna_gain(az, el)
-        return snr_db - self.loop_gain_db + 40.0 * np.log10(np.maximum(rg, 1e-9)) - 10.0 * np.log10(g)
+        """The radar equation inverted at the measured position: the RCS the radar reports (dBsm),
+        its measured power compensated for range and for the antenna gain in the measured direction."""
+        return snr_db - self.loop_gain_db + 40.0 * np.log10(np.maximum(rg, 1e-9)) - self.antenna.gain_db(az, el)
 
     def _false_alarms(self, rng: np.random.Generator) -> RadarDetections:
         """Noise detections: Poisson count, uniform over the cell grid, power of noise above threshold."""
@@ -196,7 +227,7 @@ class RadarModel:
         power = self.threshold + rng.standard_exponential(k)  # exponential noise power given > threshold
         snr_db = 10.0 * np.log10(power - 1.0)
         xyz = xyz_from_spherical(rg, az, el)
-        rcs = snr_db - self.loop_gain_db + 40.0 * np.log10(rg) - 10.0 * np.log10(self.antenna_gain(az, el))
+        rcs = self._measured_rcs_db(snr_db, rg, az, el)
         nan3 = np.full((k, 3), np.nan)
         return RadarDetections(xyz=xyz, rcs_dbsm=rcs, v_r=v, instance=np.full(k, FALSE_ALARM, np.int64),
                                true_xyz=nan3, body_xyz=nan3.copy(), snr_db=snr_db, true_v_r=np.full(k, np.nan),
@@ -237,12 +268,8 @@ class RadarModel:
         return self.config.false_alarm_rate * self.n_resolution_cells if self.config.has_false_alarms else 0.0
 
     def antenna_gain(self, az: np.ndarray, el: np.ndarray) -> np.ndarray:
-        """Two-way antenna power gain (linear, 1 at boresight)."""
-        c = self.config
-        if not c.has_antenna_pattern:
-            return np.ones(np.broadcast(az, el).shape)
-        g = np.abs(np.cos(az) * np.cos(el))
-        return np.power(g, c.antenna_pattern_exponent)
+        """Two-way antenna power gain (linear, 1 at boresight), :class:`AntennaPattern`."""
+        return self.antenna.gain(az, el)
 
     def detection_probability(self, snr_linear) -> np.ndarray:
         """Single-look Pd of a cell with expected SNR ``snr_linear`` under this configuration."""
@@ -253,8 +280,7 @@ class RadarModel:
 
     def expected_snr_db(self, rcs_dbsm, range_m, az=0.0, el=0.0) -> np.ndarray:
         """``LoopGain + RCS - 40 log10 R + G_ant(az, el)`` in dB."""
-        g = self.antenna_gain(np.asarray(az, dtype=float), np.asarray(el, dtype=float))
-        return self.loop_gain_db + np.asarray(rcs_dbsm) - 40.0 * np.log10(range_m) + 10.0 * np.log10(g)
+        return self.loop_gain_db + np.asarray(rcs_dbsm) - 40.0 * np.log10(range_m) + self.antenna.gain_db(az, el)
 
     def ray_rcs(self, returns: RadarReturns) -> np.ndarray:
         """RCS (m^2, linear) of every return: density(material, incidence, class) x ray footprint."""

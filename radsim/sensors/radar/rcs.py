@@ -6,6 +6,11 @@ an object's RCS (the sum over its rays) does not depend on how finely the scene 
 The density of a material is ``g_d cos(theta)^m + g_s exp(-theta^2 / (2 w^2))`` (diffuse plus
 specular lobe, :class:`~radsim.sensors.radar.config.MaterialRCS`) in m^2 of RCS per m^2 of beam
 cross-section, times an optional gain per VoD class.
+
+A ray that hits a surface obliquely has a footprint spanning a range interval
+(:func:`footprint_extent`): the road ahead, a wall seen along the street. The radar resolves range
+in ``range_res`` cells, so only ``range_res / L`` of such a ray's power lies in its own cell; the
+rest lies in the neighbouring range cells of its beam, where the CFAR (:mod:`.cfar`) sees it.
 """
 from __future__ import annotations
 
@@ -69,4 +74,24 @@ class RcsModel:
         return dens
 
 
-__all__ = ["RcsModel"]
+def footprint_extent(normal, x, y, z, rho, r, d_az: float, d_el: float) -> np.ndarray:
+    """Range interval (m) covered by the footprint of rays of ``d_az`` x ``d_el`` (rad) hitting
+    surfaces of unit ``normal`` at radar-frame points ``(x, y, z)``.
+
+    Across the ray's angular cell the hit range changes at ``R tan(theta)`` per radian along the
+    surface's slope (theta the incidence from the normal), so the footprint spans
+    ``L = (|n . e_az| d_az rho + |n . e_el| d_el R) / |n . u|`` with ``e_az``, ``e_el`` the unit
+    azimuth and elevation directions at the hit and ``rho = R cos(el)``: 0 for a surface facing the
+    radar, ``R d_el / sin(grazing)`` for the road ahead. Capped at ``R`` (a grazing ray).
+    """
+    inv_r = 1.0 / np.maximum(r, 1e-12)
+    inv_rho = 1.0 / np.maximum(rho, 1e-12)
+    nx, ny, nz = normal[:, 0], normal[:, 1], normal[:, 2]
+    n_u = np.abs(nx * x + ny * y + nz * z) * inv_r
+    n_az = np.abs(ny * x - nx * y) * inv_rho
+    n_el = np.abs(nz * rho - (nx * x + ny * y) * z * inv_rho) * inv_r
+    span = n_az * d_az * rho + n_el * d_el * r
+    return np.minimum(span, r * np.maximum(n_u, 1e-12)) / np.maximum(n_u, 1e-12)
+
+
+__all__ = ["RcsModel", "footprint_extent"]

@@ -1,0 +1,136 @@
+"""Cell-averaging CFAR: the detection threshold follows the interference around each cell.
+
+A radar does not detect against its thermal noise alone: each cell of its range-Doppler map is
+compared with ``alpha`` times the mean power of its *training cells*, ``N`` range cells on either
+side at the same Doppler, beyond ``G`` guard cells that keep the target's own spread out of the
+estimate. A 3+1D imaging radar forms its beams before it detects, so this runs on the
+range-Doppler map of each beam (azimuth x elevation cell): the training cells share the cell's
+Doppler *and* direction. (A CFAR on the range-Doppler map summed over all beams would train
+every target ahead against all the static scene ahead: at a few m/s everything within ~15 deg of
+the driving direction shares one Doppler column, and the real scans do show long rows of
+detections there.)
+For exponentially distributed interference of mean ``Z`` (noise plus clutter, in noise units)
+the threshold ``-ln(Pfa) Z`` keeps the false-alarm rate at ``Pfa`` whatever ``Z``: in noise alone
+(``Z = 1``) it is the thermal threshold, next to clutter it rises with it. So an extended surface
+that fills many consecutive range cells of a beam (road, sidewalk, lawn, a wall seen at grazing
+incidence) is suppressed except where it ends, while compact objects (poles, cars, people,
+corners) stand out. The interference is taken at its expected value (the estimate's own
+fluctuation, about 1 dB of CFAR loss for 16 training cells, is part of the loop gain).
+
+The echo power in the training cells comes from :class:`InterferenceMap`: every return spreads
+its power uniformly over the range interval its ray footprint covers (a surface seen obliquely
+spans many range cells, ``radsim.sensors.radar.model``), grouped by (Doppler, azimuth, elevation)
+cell. The power of a group inside a range window is then a difference of a piecewise-linear
+cumulative function, evaluated from prefix sums over the sorted interval ends: no loop over cells.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import RadarConfig
+
+_FIELD = 4096  # Doppler, azimuth and elevation bins per beam key, offset by half
+_HALF = _FIELD // 2
+_SPAN_M = 1.0e4  # metres per group on the sort axis (longer than any range)
+
+
+def beam_key(beam, a_bin, e_bin) -> np.ndarray:
+    """One int64 per (Doppler, azimuth, elevation) cell: the column of range cells a CFAR trains on."""
+    def field(b):
+        return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)
+
+    return (field(beam) * _FIELD + field(a_bin)) * _FIELD + field(e_bin)
+
+
+@dataclass
+class _Axis:
+    """Sorted positions ``g * SPAN + SPAN / 2 + x_i`` (for searching) with prefix sums of a weight ``c_i`` and
+    of ``c_i x_i`` (``x_i`` local to its group, so the sums stay small enough to difference)."""
+
+    key: np.ndarray
+    c: np.ndarray  # (len + 1,) prefix sums
+    cx: np.ndarray
+
+    @classmethod
+    def build(cls, g: np.ndarray, x: np.ndarray, c: np.ndarray) -> "_Axis":
+        key = g * _SPAN_M + (0.5 * _SPAN_M + x)  # a group's positions lie in its own span, |x| < SPAN / 2
+        order = np.argsort(key, kind="stable")
+        c, x = c[order], x[order]
+        return cls(key[order], np.concatenate([[0.0], np.cumsum(c)]), np.concatenate([[0.0], np.cumsum(c * x)]))
+
+    def sums(self, gi: np.ndarray, x: np.ndarray):
+        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` with ``x_i <= x``."""
+        i0 = np.searchsorted(self.key, gi * _SPAN_M, side="left")
+        i1 = np.searchsorted(self.key, gi * _SPAN_M + (0.5 * _SPAN_M + x), side="right")
+        return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
+
+
+@dataclass
+class InterferenceMap:
+    """Echo power of a scan over range, per beam (a Doppler x azimuth x elevation cell).
+
+    A return whose footprint spans less than ``POINT_FRACTION`` of a range cell is a point at its
+    range; any other spreads its power uniformly over ``[lo, hi]``. The power of group ``g`` below
+    range ``x`` is ``F_g(x) = sum_points P_i [r_i <= x] + sum_spread c_i ((x - lo_i)^+ - (x - hi_i)^+)``
+    with ``c_i = P_i / (hi_i - lo_i)``: prefix sums over the sorted points and interval ends.
+    """
+
+    groups: np.ndarray  # (G,) sorted unique beam keys
+    points: _Axis
+    starts: _Axis
+    ends: _Axis
+
+    POINT_FRACTION = 0.125
+
+    @classmethod
+    def build(cls, beam: np.ndarray, lo: np.ndarray, hi: np.ndarray, power: np.ndarray,
+              range_res: float) -> "InterferenceMap":
+        groups, g = np.unique(beam, return_inverse=True)
+        power = np.asarray(power, np.float64)
+        pt = (hi - lo) < cls.POINT_FRACTION * range_res
+        sp = ~pt
+        c = power[sp] / (hi[sp] - lo[sp])
+        mid = 0.5 * (lo[pt] + hi[pt])
+        return cls(groups, _Axis.build(g[pt], mid, power[pt]), _Axis.build(g[sp], lo[sp], c),
+                   _Axis.build(g[sp], hi[sp], c))
+
+    def below(self, beam: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Power of each query's group below range ``x`` (0 for a group with no returns)."""
+        gi = np.searchsorted(self.groups, beam)
+        known = (gi < len(self.groups)) & (self.groups[np.minimum(gi, len(self.groups) - 1)] == beam)
+        p, _ = self.points.sums(gi, x)
+        ca, cxa = self.starts.sums(gi, x)
+        cb, cxb = self.ends.sums(gi, x)
+        return np.where(known, p + (x * ca - cxa) - (x * cb - cxb), 0.0)
+
+    def window(self, beam: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
+        """Power of each query's group in the range window ``(x0, x1]`` (0 where ``x1 <= x0``)."""
+        return np.where(x1 > x0, self.below(beam, x1) - self.below(beam, np.minimum(x0, x1)), 0.0)
+
+
+class CellAveragingCfar:
+    """CA-CFAR along range in each Doppler x direction cell (see the module docstring)."""
+
+    def __init__(self, config: RadarConfig):
+        self.on = config.has_cfar
+        self.n = int(config.cfar_training_cells)  # per side
+        self.g = int(config.cfar_guard_cells)  # per side
+        self.res = config.range_res_m
+
+    def interference(self, imap: InterferenceMap | None, beam: np.ndarray, r_bin: np.ndarray) -> np.ndarray:
+        """Mean power of the training cells of cells in range bin ``r_bin`` of Doppler bin ``beam``
+        (noise units; 1 = noise only). Training cells are range bins ``r +- (G+1 .. G+N)``, none
+        below bin 0 (a cell near the radar averages over fewer). Empty ones hold noise only."""
+        r_bin = np.asarray(r_bin, np.int64)
+        if not self.on or imap is None or len(r_bin) == 0:
+            return np.ones(len(r_bin))
+        n, g, res = self.n, self.g, self.res
+        n_left = np.clip(r_bin - g, 0, n)
+        left = imap.window(beam, np.maximum(r_bin - g - n, 0) * res, np.maximum(r_bin - g, 0) * res)
+        right = imap.window(beam, (r_bin + g + 1) * res, (r_bin + g + n + 1) * res)
+        return 1.0 + (left + right) / (n_left + n)
+
+
+__all__ = ["CellAveragingCfar", "InterferenceMap", "beam_key"]
