@@ -119,3 +119,20 @@ def test_synthetic_frames_are_spread_over_the_drive():
     assert synthetic_frame_indices(4, 10) == [0, 1, 2, 3]
     st = measure_synthetic(("straight",), seeds=1, frames=2, progress=False)
     assert st.scans == 2
+
+
+@needs_example
+def test_calibrated_vod_preset_stays_close_to_the_real_scans():
+    """Regression guard of the calibration: KS <= 0.15 against the three real scans for range,
+    azimuth, elevation and RCS (the benchmark's target is 0.10 with 10 scans per sequence; see
+    benchmarks/results/fidelity_vod.md). Three scans per sequence (start, middle, end of each 20 s
+    drive; 18 scans, ~5,400 points) suffice: the synthetic side's own sampling error is then
+    ~1.36 / sqrt(5400) = 0.02, and 2, 3, 4, 5 and 10 scans per sequence give KS within 0.03 of
+    each other (azimuth 0.109-0.138, the others <= 0.103); what the guard is for, a model that lost
+    its antenna pattern, CFAR or calibrated RCS, moves an attribute's KS by 0.1-0.3."""
+    real = measure_real(EXAMPLE, progress=False)
+    syn = measure_synthetic(("urban", "intersection"), seeds=3, frames=3, progress=False)
+    rows = {r["attribute"]: r for r in compare(real, syn)}
+    for key in ("range", "azimuth", "elevation", "rcs"):
+        assert rows[key]["ks"] <= 0.15, (key, rows[key]["ks"])
+    assert 242 / 1.5 <= rows["points_per_scan"]["synthetic_median"] <= 352 * 1.5

@@ -24,12 +24,14 @@ EGO_ROLL_GAIN = 0.008  # rad per m/s^2 of lateral acceleration (outward roll)
 
 @dataclass
 class StreetLayout:
-    """Cross-section of a street, offsets from the centreline (left +)."""
+    """Cross-section of a street, offsets from the centreline (left +), in m. Defaults: a Dutch
+    town street (CROW design guidance for 30-50 km/h streets: lanes 2.75-3.25 m, parking 2.0 m,
+    sidewalks 1.8-3 m)."""
 
     lanes_per_direction: int = 1
-    lane_width: float = 3.3
-    parking_width: float = 2.2
-    sidewalk_width: float = 3.5
+    lane_width: float = 3.0
+    parking_width: float = 2.0
+    sidewalk_width: float = 2.5
     sidewalk_height: float = 0.12
 
     @property
@@ -79,25 +81,30 @@ class Streetscape:
     street (Delft, where View-of-Delft was recorded): blocks of houses behind front yards, with
     open lots (squares, lawns, canal banks, side yards) through which the next row of buildings
     is seen far off, trees and lamp posts along the curb, bollards, parked bicycles.
+
+    The block, pole, tree, rack and parked-car fields are drawn from the scene's own stream, in the
+    order the street always drew them: changing one of them re-draws the rest of the street and
+    the actors. Setbacks, open lots, hedges, bollards and the road bounce come from a stream of
+    their own (:func:`streetscape_rng`) and leave everything else in place.
     """
 
     block_length_m: tuple = (8.0, 25.0)  #: facade blocks along the street
     block_gap_m: tuple = (0.0, 4.0)  #: gaps between blocks
     facade_height_m: tuple = (6.0, 18.0)
     glass_fraction: float = 0.25  #: share of glass facades (the rest concrete / brick)
-    setback_m: tuple = (0.0, 0.0)  #: front yard between the sidewalk and the facade
-    open_lot_fraction: float = 0.0  #: share of blocks left open (square, lawn, canal, side yard)
+    setback_m: tuple = (0.0, 10.0)  #: front yard between the sidewalk and the facade
+    open_lot_fraction: float = 0.45  #: share of blocks left open (square, lawn, canal, side yard)
     backdrop_setback_m: tuple = (25.0, 60.0)  #: how far behind an open lot the next buildings stand
-    hedge_fraction: float = 0.0  #: share of front yards (setback >= 1.5 m) with a hedge along the sidewalk
+    hedge_fraction: float = 0.45  #: share of front yards (setback >= 1.5 m) with a hedge along the sidewalk
     hedge_height_m: tuple = (0.8, 1.6)
     pole_spacing_m: tuple = (15.0, 30.0)  #: lamp posts near the curb
     pole_height_m: tuple = (4.0, 7.0)
     tree_spacing_m: tuple = (10.0, 20.0)  #: street trees on the sidewalk
     tree_fraction: float = 0.7  #: share of tree positions planted
-    bollard_spacing_m: tuple = (0.0, 0.0)  #: metal bollards / sign posts at the curb (0: none)
+    bollard_spacing_m: tuple = (5.0, 15.0)  #: metal bollards / sign posts at the curb ((0, 0): none)
     bicycle_racks_per_side: tuple = (0, 3)  #: racks with parked bicycles (integers, high exclusive)
     parked_fraction: float | None = None  #: share of parking slots taken (None: the preset's own)
-    ground_bounce_loss_db: float | None = None  #: two-way loss of the road-bounce multipath (None: none)
+    ground_bounce_loss_db: float | None = 24.0  #: two-way loss of the road-bounce multipath (None: none)
 
     def validate(self) -> None:
         for name in ("block_length_m", "block_gap_m", "facade_height_m", "setback_m", "backdrop_setback_m",
@@ -415,7 +422,7 @@ def urban(seed: int, duration: float = 20.0, actors: int | None = None, sequence
     for the turns and may stop; 10-30 actors (cars, lane changes, oncoming traffic, cyclists,
     pedestrians walking and crossing)."""
     rng = scenario_rng(seed, sequence)
-    layout = _layout(street, lanes_per_direction=2, lane_width=3.2)
+    layout = _layout(street, lanes_per_direction=2)
     first = rng.uniform(40, 90)
     turn1 = rng.choice([-1.0, 1.0]) * np.pi / 2
     turn2 = rng.choice([-1.0, 1.0]) * rng.uniform(np.pi / 6, np.pi / 2)
