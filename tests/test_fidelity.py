@@ -126,9 +126,9 @@ def test_calibrated_vod_preset_stays_close_to_the_real_scans():
     """Regression guard of the calibration: KS <= 0.15 against the three real scans for range,
     azimuth, elevation and RCS (the benchmark's target is 0.10 with 10 scans per sequence; see
     benchmarks/results/fidelity_vod.md). Three scans per sequence (start, middle, end of each 20 s
-    drive; 18 scans, ~5,400 points) suffice: the synthetic side's own sampling error is then
-    ~1.36 / sqrt(5400) = 0.02, and 2, 3, 4, 5 and 10 scans per sequence give KS within 0.03 of
-    each other (azimuth 0.109-0.138, the others <= 0.103); what the guard is for, a model that lost
+    drive; 18 scans, ~4,800 points) suffice: the synthetic side's own sampling error is then
+    ~1.36 / sqrt(4800) = 0.02, and 2, 3, 4, 5 and 10 scans per sequence give KS within 0.05 of
+    each other (azimuth 0.090-0.138, the others <= 0.10); what the guard is for, a model that lost
     its antenna pattern, CFAR or calibrated RCS, moves an attribute's KS by 0.1-0.3."""
     real = measure_real(EXAMPLE, progress=False)
     syn = measure_synthetic(("urban", "intersection"), seeds=3, frames=3, progress=False)

@@ -122,8 +122,8 @@ class RadarConfig(Config):
     range_ref_m: float = 150.0  #: reference range, m [F: a 10 dBsm car at Pd 0.9 to ~270 m; M uses 100 m]
     false_alarm_rate: float = 1e-7  #: Pfa per resolution cell [M range 1e-7..1e-3; T]
     has_antenna_pattern: bool = True  #: two-way gain of Gaussian element beams (antenna.py)
-    az_beamwidth_deg: float = 33.0  #: one-way -3 dB full width of the Tx / Rx beams in azimuth, deg
-    el_beamwidth_deg: float = 15.0  #: the same in elevation, deg
+    az_beamwidth_deg: float = 30.0  #: one-way -3 dB full width of the Tx / Rx beams in azimuth, deg [F]
+    el_beamwidth_deg: float = 15.0  #: the same in elevation, deg [F]
     has_near_range_noise: bool = True  #: phase noise of the Tx leakage raises the noise floor near range
     near_noise_corner_m: float = 20.0  #: m; range where it equals the thermal noise
     near_noise_exponent: float = 1.5  #: its fall-off with range (10 m dB per decade)
