@@ -79,7 +79,7 @@ class Simulator:
         lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
         radar: radar preset name (``"vod"``, ``"ideal"``), a dict of ``RadarConfig`` fields
             (``{"preset": "vod", "az_fov_deg": 30}``), a ``RadarConfig`` or a ``RadarModel``.
-        timing: ``TimingConfig`` or dict of its fields (13 Hz capture, 10 Hz delivery by default).
+        timing: ``TimingConfig`` or dict of its fields (13.33 Hz capture, 10 Hz delivery by default).
         odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
         labels: ``LabelConfig`` or dict (label noise knobs, off by default).
         lidar_config: ``LidarConfig`` or dict (beams, azimuth step, noise).

@@ -230,7 +230,9 @@ def test_to_observation_feeds_an_accumulate_estimator():
     obs, *_ = env.step(np.zeros(6))
     e = est.update(to_observation(obs, env.unwrapped.calibration, index=1))
     _, r, _, _, info = env.step(vec6_from_T(e.T_cur_prev))
-    assert info["trans_error_m"] < 0.1 and r < 0
+    # em-vrr times its velocity with the nominal 0.1 s; this interval is one 75 ms radar period, so
+    # the error is the 25 ms timing error at 15 km/h: 0.104 m (the velocity itself is exact here)
+    assert info["trans_error_m"] < 15 / 3.6 * 0.025 + 1e-3 and r < 0
 
 
 def test_example_runs():

@@ -53,8 +53,8 @@ def test_capture_intervals_match_exact_pattern(radar_hz, lidar_hz, phase):
     assert np.all(np.abs(off) <= 0.04 + 1e-12)
 
 
-def test_vod_pattern_one_or_two_periods_repeating_every_ten_frames():
-    clock = Clock(TimingConfig(), 0, 0)
+def test_13_hz_pattern_one_or_two_periods_repeating_every_ten_frames():
+    clock = Clock(TimingConfig(radar_rate_hz=13.0), 0, 0)
     k = np.array([clock.radar_scan(j) for j in range(61)])
     steps = np.diff(k)
     assert set(steps.tolist()) == {1, 2}  # 77 ms or 154 ms between delivered scans
@@ -65,8 +65,23 @@ def test_vod_pattern_one_or_two_periods_repeating_every_ten_frames():
     assert np.max(np.abs(off)) == pytest.approx(1 / 26, abs=1e-12)  # ties at half a period
 
 
+def test_default_75_ms_cycle_repeats_every_three_frames():
+    """40 / 3 Hz against 10 Hz: 4 captures per 3 ticks, scans 75 / 150 / 75 ms apart; the ticks lie
+    0, 25 and 25 ms from their captures."""
+    clock = Clock(TimingConfig(), 0, 0)
+    assert TimingConfig().radar_rate_hz == pytest.approx(13.3333333333333)
+    k = np.array([clock.radar_scan(j) for j in range(31)])
+    steps = np.diff(k)
+    np.testing.assert_array_equal(steps[:3], [1, 2, 1])
+    np.testing.assert_array_equal(steps[:30], np.tile(steps[:3], 10))
+    np.testing.assert_allclose(clock.capture_intervals(30)[:3], [0.075, 0.15, 0.075], atol=1e-12)
+    off = np.array([clock.radar_capture_time(j) - clock.delivery_time(j) for j in range(31)])
+    assert np.max(np.abs(off)) == pytest.approx(0.025, abs=1e-12)
+    assert worst_case_offset(40.0 / 3.0, 10.0) == pytest.approx(0.025, abs=1e-12)
+
+
 def test_jitter_reproducible_by_random_access():
-    cfg = TimingConfig(radar_jitter_s=0.0005)
+    cfg = TimingConfig(radar_rate_hz=13.0, radar_jitter_s=0.0005)
     a = Clock(cfg, seed=7, sequence=3)
     forward = [a.radar_capture_time(j) for j in range(200)]
     b = Clock(cfg, seed=7, sequence=3)
@@ -113,7 +128,9 @@ def test_invalid_configs_raise_clear_errors():
     with pytest.raises(ValueError, match=r"tolerance_s >= 0\.1"):
         Clock(TimingConfig(radar_rate_hz=5.0))
     with pytest.raises(ValueError, match="tolerance_s"):
-        Clock(TimingConfig(tolerance_s=0.03))
+        Clock(TimingConfig(radar_rate_hz=13.0, tolerance_s=0.03))
+    with pytest.raises(ValueError, match="tolerance_s"):
+        Clock(TimingConfig(tolerance_s=0.02))  # the default 75 ms cycle puts ticks 25 ms off
     assert worst_case_offset(13.0, 10.0) == pytest.approx(1 / 26)
     # 20 Hz radar with phase 0 aligns with every tick
     assert worst_case_offset(20.0, 10.0) == pytest.approx(0.0, abs=1e-12)
@@ -121,7 +138,7 @@ def test_invalid_configs_raise_clear_errors():
 
 def test_jitter_beyond_tolerance_raises():
     # tolerance just above the jitter-free worst case: some jittered frame must miss it
-    cfg = TimingConfig(radar_jitter_s=0.004, tolerance_s=1 / 26 + 1e-6)
+    cfg = TimingConfig(radar_rate_hz=13.0, radar_jitter_s=0.004, tolerance_s=1 / 26 + 1e-6)
     clock = Clock(cfg, seed=0, sequence=0)
     with pytest.raises(NoRadarScanError, match="beyond tolerance"):
         for j in range(2000):

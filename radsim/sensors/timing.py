@@ -1,8 +1,9 @@
 """Capture and delivery timing: the radar captures at ~13 Hz, frames are delivered at the lidar's 10 Hz.
 
 View-of-Delft builds each frame around a lidar sweep (10 Hz) and attaches the radar scan nearest
-in time, within 0.04 s (``shared/reference/vod-format.md``). The radar runs free at ~13 Hz, so
-consecutive delivered radar scans are one or two radar periods apart (77 or 154 ms) while the
+in time, within 0.04 s (``docs/datasets.md``). The radar runs free at ~13 Hz (by default a 75 ms
+cycle, 13.33 Hz: the rate whose pattern matches the paper's Fig. 2, ``docs/ego_motion.md``), so
+consecutive delivered radar scans are one or two radar periods apart (75 or 150 ms) while the
 frames, and the poses attached to them, are exactly 100 ms apart. :class:`Clock` reproduces this
 schedule with exact times, so that methods can be scored against the true capture instants.
 
@@ -50,7 +51,9 @@ class TimingConfig:
     """Sensor rates and the frame-assembly rule. Defaults reproduce View-of-Delft.
 
     Attributes:
-        radar_rate_hz: native radar scan rate. Default 13.0 (ZF FRGen21 in VoD, ~13 Hz).
+        radar_rate_hz: native radar scan rate. Default 40 / 3 = 13.33 Hz, a 75 ms cycle (ZF FRGen21
+            in VoD, "~13 Hz"; of 13, 13.33 and 11.67 Hz it alone repeats the delivered scans' spacing
+            every 3 frames, the dominant period of the paper's Fig. 2, ``benchmarks/results/fig2.md``).
         lidar_rate_hz: lidar sweep rate = frame delivery rate. Default 10.0 (Velodyne HDL-64, VoD).
         radar_phase_s: capture time of radar scan ``k = 0`` (without jitter). Default 0.0.
         radar_jitter_s: standard deviation of the per-capture timing jitter (s). Default 0.0.
@@ -78,7 +81,7 @@ class TimingConfig:
             (``Observation.radar_timestamp``). Default False, like VoD.
     """
 
-    radar_rate_hz: float = 13.0
+    radar_rate_hz: float = 40.0 / 3.0
     lidar_rate_hz: float = 10.0
     radar_phase_s: float = 0.0
     radar_jitter_s: float = 0.0
