@@ -2,8 +2,10 @@
 
 Each preset is a function ``(seed, duration, **options) -> Scenario``. The seed varies the
 placements, the street furniture and the actors; the layout (and the ego's route) follows the
-preset. Streets are built along a route centreline with a cross-section (:class:`StreetLayout`):
-lanes, parking lanes, raised sidewalks with curbs, and building facades.
+preset. Streets are built along a route centreline with a cross-section (:class:`StreetLayout`:
+lanes, parking lanes, raised sidewalks with curbs) and what stands along them (:class:`Streetscape`:
+facades behind front yards, open lots, hedges, poles, trees, bollards, parked cars and bicycles,
+the road as a reflector), every geometric choice a named parameter (``docs/simulator.md``).
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import Config, ConfigError, require
 from ..geometry import make_T
 from ..sensors.returns import Material, ReflectingPlane
 from . import meshes as M
@@ -23,7 +26,7 @@ EGO_ROLL_GAIN = 0.008  # rad per m/s^2 of lateral acceleration (outward roll)
 
 
 @dataclass
-class StreetLayout:
+class StreetLayout(Config):
     """Cross-section of a street, offsets from the centreline (left +), in m. Defaults: a Dutch
     town street (CROW design guidance for 30-50 km/h streets: lanes 2.75-3.25 m, parking 2.0 m,
     sidewalks 1.8-3 m)."""
@@ -33,6 +36,13 @@ class StreetLayout:
     parking_width: float = 2.0
     sidewalk_width: float = 2.5
     sidewalk_height: float = 0.12
+
+    def validate(self) -> None:
+        require(int(self.lanes_per_direction) == self.lanes_per_direction and self.lanes_per_direction >= 1,
+                "lanes_per_direction", f"must be an integer >= 1, got {self.lanes_per_direction!r}")
+        for name in ("lane_width", "parking_width", "sidewalk_width"):
+            require(getattr(self, name) > 0, name, f"must be > 0 (m), got {getattr(self, name)!r}")
+        require(self.sidewalk_height >= 0, "sidewalk_height", f"must be >= 0 (m), got {self.sidewalk_height!r}")
 
     @property
     def road_edge(self) -> float:  # curb offset
@@ -74,7 +84,7 @@ def _pose(route: Route, s: float, d: float, yaw_offset: float = 0.0, z: float = 
 
 
 @dataclass
-class Streetscape:
+class Streetscape(Config):
     """What stands along a street: buildings, open lots and street furniture (lengths in m).
 
     Ranges are ``(low, high)`` of a uniform draw per item. The defaults describe a Dutch town
@@ -108,15 +118,18 @@ class Streetscape:
 
     def validate(self) -> None:
         for name in ("block_length_m", "block_gap_m", "facade_height_m", "setback_m", "backdrop_setback_m",
-                     "hedge_height_m", "pole_spacing_m", "pole_height_m", "tree_spacing_m", "bollard_spacing_m"):
-            lo, hi = getattr(self, name)
-            if not 0 <= lo <= hi:
-                raise ValueError(f"Streetscape.{name} must be (low, high) with 0 <= low <= high, got {(lo, hi)}")
+                     "hedge_height_m", "pole_spacing_m", "pole_height_m", "tree_spacing_m", "bollard_spacing_m",
+                     "bicycle_racks_per_side"):
+            value = tuple(getattr(self, name))
+            require(len(value) == 2 and 0 <= value[0] <= value[1], name,
+                    f"must be (low, high) with 0 <= low <= high, got {value!r}")
         for name in ("glass_fraction", "open_lot_fraction", "hedge_fraction", "tree_fraction", "parked_fraction"):
-            if getattr(self, name) is not None and not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"Streetscape.{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.block_length_m[0] <= 0 or self.pole_spacing_m[0] <= 0 or self.tree_spacing_m[0] <= 0:
-            raise ValueError("Streetscape: block lengths and pole / tree spacings must be > 0")
+            v = getattr(self, name)
+            require(v is None or 0 <= v <= 1, name, f"must be in [0, 1], got {v!r}")
+        for name in ("block_length_m", "pole_spacing_m", "tree_spacing_m"):
+            require(getattr(self, name)[0] > 0, name, f"must be longer than 0 m, got {getattr(self, name)!r}")
+        require(self.bicycle_racks_per_side[1] >= 1, "bicycle_racks_per_side",
+                f"high is exclusive and must be >= 1, got {self.bicycle_racks_per_side!r}")
 
 
 def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: float, s1: float,
@@ -130,7 +143,6 @@ def build_street(b: SceneBuilder, rng: np.random.Generator, route: Route, s0: fl
     lots, hedges, bollards), so adding those leaves the rest of the scene as it was.
     """
     scape = scape or Streetscape()
-    scape.validate()
     if scape.parked_fraction is not None:
         parked_density = scape.parked_fraction
     rx = extra_rng if extra_rng is not None else np.random.default_rng(0)
@@ -375,23 +387,14 @@ def streetscape_rng(seed: int, sequence: int) -> np.random.Generator:
 
 def _layout(overrides: dict | None, **preset) -> StreetLayout:
     """The preset's street cross-section, with ``overrides`` (a dict of StreetLayout fields) applied."""
-    try:
-        return StreetLayout(**{**preset, **(overrides or {})})
-    except TypeError as err:
-        raise ValueError(f"street: {err}; allowed keys: {', '.join(StreetLayout.__dataclass_fields__)}") from None
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ConfigError("street", f"must be a dict of StreetLayout fields, got {type(overrides).__name__}")
+    return StreetLayout.from_dict({**preset, **(overrides or {})}, "street")
 
 
 def _streetscape(value) -> Streetscape:
-    if value is None:
-        return Streetscape()
-    if isinstance(value, Streetscape):
-        return value
-    if isinstance(value, dict):
-        try:
-            return Streetscape(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
-        except TypeError as err:
-            raise ValueError(f"streetscape: {err}; allowed keys: {', '.join(Streetscape.__dataclass_fields__)}") from None
-    raise ValueError(f"streetscape must be a Streetscape or a dict of its fields, got {type(value).__name__}")
+    """None (the defaults), a Streetscape or a dict of its fields (ConfigError naming the key)."""
+    return Streetscape.coerce(value, "streetscape")
 
 
 def straight(seed: int, duration: float = 20.0, speed_kmh: float = 15.0, actors: int = 4,

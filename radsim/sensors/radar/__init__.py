@@ -7,9 +7,12 @@ reports. The package, one stage per module:
 - :mod:`.model`: :class:`RadarModel`, whose ``detect`` reads as the pipeline;
 - :mod:`.config`: :class:`RadarConfig` (every parameter; presets ``vod`` and ``ideal``) and
   :class:`MaterialRCS`;
-- :mod:`.rcs`: the RCS of a ray from its material, incidence and footprint;
+- :mod:`.rcs`: the RCS of a ray from its material, incidence and footprint, and the range
+  interval an oblique footprint spans;
+- :mod:`.antenna`: the two-way gain of the element beams;
 - :mod:`.cells`: resolution cells and angle finding;
 - :mod:`.ghosts`: multipath ghosts (image sources);
+- :mod:`.cfar`: the cell-averaging CFAR threshold and the interference it trains on;
 - :mod:`.statistics`: loop gain, Swerling detection probabilities, the square-law draw;
 - :mod:`.measurement`: measurement noise and Doppler aliasing;
 - :mod:`.detections`: :class:`RadarDetections`, what a scan reports.

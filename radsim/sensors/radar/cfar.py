@@ -36,34 +36,39 @@ _HALF = _FIELD // 2
 _SPAN_M = 1.0e4  # metres per group on the sort axis (longer than any range)
 
 
-def beam_key(beam, a_bin, e_bin) -> np.ndarray:
+def beam_key(d_bin, a_bin, e_bin) -> np.ndarray:
     """One int64 per (Doppler, azimuth, elevation) cell: the column of range cells a CFAR trains on."""
     def field(b):
         return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)
 
-    return (field(beam) * _FIELD + field(a_bin)) * _FIELD + field(e_bin)
+    return (field(d_bin) * _FIELD + field(a_bin)) * _FIELD + field(e_bin)
 
 
 @dataclass
 class _Axis:
-    """Sorted positions ``g * SPAN + SPAN / 2 + x_i`` (for searching) with prefix sums of a weight ``c_i`` and
-    of ``c_i x_i`` (``x_i`` local to its group, so the sums stay small enough to difference)."""
+    """Entries at positions ``x_i`` of groups ``g_i``, sorted by ``g * SPAN + SPAN / 2 + x`` (for
+    searching), with prefix sums of a weight ``c_i`` and of ``c_i x_i`` (``x_i`` local to its group,
+    so the sums stay small enough to difference) and the index where each group's entries start."""
 
     key: np.ndarray
     c: np.ndarray  # (len + 1,) prefix sums
     cx: np.ndarray
+    first: np.ndarray  # (G + 1,) index of the first entry of each group (and the end)
 
     @classmethod
-    def build(cls, g: np.ndarray, x: np.ndarray, c: np.ndarray) -> "_Axis":
+    def build(cls, g: np.ndarray, x: np.ndarray, c: np.ndarray, n_groups: int) -> "_Axis":
         key = g * _SPAN_M + (0.5 * _SPAN_M + x)  # a group's positions lie in its own span, |x| < SPAN / 2
         order = np.argsort(key, kind="stable")
         c, x = c[order], x[order]
-        return cls(key[order], np.concatenate([[0.0], np.cumsum(c)]), np.concatenate([[0.0], np.cumsum(c * x)]))
+        first = np.searchsorted(g[order], np.arange(n_groups + 1), side="left")
+        return cls(key[order], np.concatenate([[0.0], np.cumsum(c)]), np.concatenate([[0.0], np.cumsum(c * x)]),
+                   first)
 
     def sums(self, gi: np.ndarray, x: np.ndarray):
-        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` with ``x_i <= x``."""
-        i0 = np.searchsorted(self.key, gi * _SPAN_M, side="left")
-        i1 = np.searchsorted(self.key, gi * _SPAN_M + (0.5 * _SPAN_M + x), side="right")
+        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) with ``x_i <= x`` for
+        every row of ``x`` (K, Q), in one search."""
+        i0 = self.first[gi]
+        i1 = np.searchsorted(self.key, (gi * _SPAN_M + 0.5 * _SPAN_M + x).ravel(), side="right").reshape(x.shape)
         return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
 
 
@@ -73,14 +78,14 @@ class InterferenceMap:
 
     A return whose footprint spans less than ``POINT_FRACTION`` of a range cell is a point at its
     range; any other spreads its power uniformly over ``[lo, hi]``. The power of group ``g`` below
-    range ``x`` is ``F_g(x) = sum_points P_i [r_i <= x] + sum_spread c_i ((x - lo_i)^+ - (x - hi_i)^+)``
-    with ``c_i = P_i / (hi_i - lo_i)``: prefix sums over the sorted points and interval ends.
+    range ``x`` is ``F_g(x) = sum_points P_i [r_i <= x] + sum_ramps w_j (x - a_j)^+``: each spread
+    return is a ramp up at ``lo`` (``w = P / (hi - lo)``) and down at ``hi`` (``w = -P / (hi - lo)``),
+    so ``F_g`` comes from two prefix-summed axes, ``x sum w - sum w a`` over the ramps below ``x``.
     """
 
     groups: np.ndarray  # (G,) sorted unique beam keys
     points: _Axis
-    starts: _Axis
-    ends: _Axis
+    ramps: _Axis
 
     POINT_FRACTION = 0.125
 
@@ -91,23 +96,30 @@ class InterferenceMap:
         power = np.asarray(power, np.float64)
         pt = (hi - lo) < cls.POINT_FRACTION * range_res
         sp = ~pt
-        c = power[sp] / (hi[sp] - lo[sp])
+        w = power[sp] / (hi[sp] - lo[sp])
         mid = 0.5 * (lo[pt] + hi[pt])
-        return cls(groups, _Axis.build(g[pt], mid, power[pt]), _Axis.build(g[sp], lo[sp], c),
-                   _Axis.build(g[sp], hi[sp], c))
+        return cls(groups, _Axis.build(g[pt], mid, power[pt], len(groups)),
+                   _Axis.build(np.concatenate([g[sp], g[sp]]), np.concatenate([lo[sp], hi[sp]]),
+                               np.concatenate([w, -w]), len(groups)))
 
     def below(self, beam: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Power of each query's group below range ``x`` (0 for a group with no returns)."""
+        """Power of each query's group below range ``x`` (0 for a group with no returns); ``x`` is
+        (Q,) or (K, Q) for K ranges per query."""
+        x = np.asarray(x, dtype=np.float64)
+        x2 = np.atleast_2d(x)
         gi = np.searchsorted(self.groups, beam)
         known = (gi < len(self.groups)) & (self.groups[np.minimum(gi, len(self.groups) - 1)] == beam)
-        p, _ = self.points.sums(gi, x)
-        ca, cxa = self.starts.sums(gi, x)
-        cb, cxb = self.ends.sums(gi, x)
-        return np.where(known, p + (x * ca - cxa) - (x * cb - cxb), 0.0)
+        gi = np.where(known, gi, 0)
+        p, _ = self.points.sums(gi, x2)
+        cw, cwa = self.ramps.sums(gi, x2)
+        out = np.where(known, p + x2 * cw - cwa, 0.0)
+        return out.reshape(x.shape)
 
     def window(self, beam: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
         """Power of each query's group in the range window ``(x0, x1]`` (0 where ``x1 <= x0``)."""
-        return np.where(x1 > x0, self.below(beam, x1) - self.below(beam, np.minimum(x0, x1)), 0.0)
+        x0, x1 = np.broadcast_arrays(np.asarray(x0, np.float64), np.asarray(x1, np.float64))
+        b = self.below(beam, np.stack([np.minimum(x0, x1), x1]))
+        return np.where(x1 > x0, b[1] - b[0], 0.0)
 
 
 class CellAveragingCfar:
@@ -128,9 +140,12 @@ class CellAveragingCfar:
             return np.ones(len(r_bin))
         n, g, res = self.n, self.g, self.res
         n_left = np.clip(r_bin - g, 0, n)
-        left = imap.window(beam, np.maximum(r_bin - g - n, 0) * res, np.maximum(r_bin - g, 0) * res)
-        right = imap.window(beam, (r_bin + g + 1) * res, (r_bin + g + n + 1) * res)
-        return 1.0 + (left + right) / (n_left + n)
+        # the four window edges in one lookup: left (lo, hi], right (lo, hi]
+        edges = np.stack([np.maximum(r_bin - g - n, 0), np.maximum(r_bin - g, 0), r_bin + g + 1,
+                          r_bin + g + n + 1]) * res
+        b = imap.below(beam, edges)
+        left = np.where(edges[1] > edges[0], b[1] - b[0], 0.0)
+        return 1.0 + (left + b[3] - b[2]) / (n_left + n)
 
 
 __all__ = ["CellAveragingCfar", "InterferenceMap", "beam_key"]
