@@ -585,6 +585,38 @@ def test_ghosts_are_mirror_images_of_real_returns():
     np.testing.assert_allclose(ghost.v_r, -ug @ v_radar, atol=1e-9)
 
 
+def test_a_plane_with_its_own_loss_attenuates_its_ghosts_by_it():
+    """ReflectingPlane.loss_db (the road's double bounce) replaces the radar's ghost_loss_db for that
+    plane: the same reflectors ghost at RCS - 6 dB across a 6 dB plane, - 10 dB across the default."""
+    plane = _facade()
+    own = ReflectingPlane(plane.point, plane.normal, plane.center, plane.half_extent, plane.along, loss_db=6.0)
+    p = np.array([[15.0, 2.0, 0.8], [25.0, -1.0, 1.5]])
+    ret = make_returns(p, cos_inc=1.0)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
+    for pl, loss in ((plane, 10.0), (own, 6.0)):
+        det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [pl], None, radar_velocity=np.zeros(3))
+        real, ghost = det.subset(det.instance != GHOST), det.subset(det.instance == GHOST)
+        assert len(ghost) == 2
+        np.testing.assert_allclose(ghost.rcs_dbsm, real.rcs_dbsm - loss, atol=1e-9)
+
+
+def test_compensated_velocity_relation_holds_for_every_point_of_the_vod_preset():
+    """v_r - v_r_compensated = -u . v_sensor for every reported point (objects, ghosts under the road
+    and behind walls, false alarms), u from its reported position, v_sensor the radar velocity the
+    odometry reports (exact here): to float32 rounding of the columns (|v| < 40 m/s: ~4e-6 m/s)."""
+    from radsim import Simulator
+
+    sim = Simulator("urban", seed=1, lidar=False, odometry="none")
+    kinds = set()
+    for j in (10, 80, 150):
+        f = sim.frame(j)
+        c = f.radar.astype(np.float64)
+        u = c[:, :3] / np.linalg.norm(c[:, :3], axis=1, keepdims=True)
+        np.testing.assert_allclose(c[:, 4] - c[:, 5], -u @ f.truth.radar_velocity, atol=2e-5)
+        kinds |= set(np.unique(f.truth.radar_instance).tolist())
+    assert {STATIC, GHOST, FALSE_ALARM} <= kinds
+
+
 def test_ghost_doppler_of_a_moving_target_is_the_rate_of_the_mirror_path():
     T_wr = T_from_xyz_rpy([0.0, 0.0, 0.6], [0.0, 0.0, -0.1])
     plane = _facade(5.0)
