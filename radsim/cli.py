@@ -35,6 +35,7 @@ COMMANDS = {
     "score-accumulation": ("accumulate.commands.score_accumulation", "score N-scan accumulation (ego x dynamic correction)"),
     "accumulate": ("accumulate.commands.accumulate", "write an accumulated radar_Nframes-style tree"),
     "sweep": ("accumulate.sweep", "score a grid of scenarios x seeds x parameters x methods (local or Ray)"),
+    "fidelity": ("radsim.fidelity", "compare simulated radar scans with a VoD tree's (KS, Wasserstein, plots)"),
     "train-detector": ("accumulate.detection.cli_train", "train PointPillars on radar point clouds"),
     "detect": ("accumulate.detection.cli_detect", "run a trained detector and write KITTI/VoD predictions"),
     "evaluate-detections": ("accumulate.detection.cli_evaluate", "VoD-protocol 3D/BEV AP of prediction files"),

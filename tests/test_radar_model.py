@@ -15,8 +15,9 @@ from scipy import stats
 
 from radsim.frame import FALSE_ALARM, GHOST, STATIC
 from radsim.geometry import T_from_xyz_rpy, apply_T, inv_T, rotate
-from radsim.sensors.radar import (PRESETS, MaterialRCS, RadarConfig, RadarDetections, RadarModel,
-                                  default_materials, radar_preset, required_snr_db, swerling1_pd)
+from radsim.config import ConfigError
+from radsim.sensors.radar import (MaterialRCS, RadarConfig, RadarDetections, RadarModel, default_materials,
+                                  required_snr_db, swerling1_pd)
 from radsim.sensors.returns import Material, RadarReturns, ReflectingPlane
 
 DEG = math.pi / 180
@@ -45,7 +46,7 @@ def sph(r, az_deg, el_deg):
 
 
 def clean(**kw) -> RadarConfig:
-    """vod with the clutter switched off, for isolating one phenomenon.
+    """vod with the clutter (and the CFAR that reacts to it) switched off, for isolating one phenomenon.
 
     The sensitivity and the metal RCS density are pinned here so that re-tuning the ``vod`` preset
     does not move the SNR ranges these tests are built to span.
@@ -53,19 +54,60 @@ def clean(**kw) -> RadarConfig:
     mats = default_materials()
     mats[Material.METAL] = MaterialRCS(-4.0, 1.0, 12.0, 10.0)
     base = dict(has_false_alarms=False, has_ghosts=False, max_reports=None, has_micro_doppler=False,
-                has_antenna_pattern=False, max_angles_per_rd_cell=None, range_ref_m=60.0, materials=mats)
+                has_antenna_pattern=False, has_cfar=False, has_near_range_noise=False, max_angles_per_rd_cell=None,
+                range_ref_m=60.0, materials=mats)
     base.update(kw)
     return RadarConfig(**base)
 
 
 # --- presets and exactness -----------------------------------------------------------------------
 def test_presets():
-    assert set(PRESETS) >= {"vod", "ideal"}
-    assert radar_preset("vod") == RadarConfig()
-    with pytest.raises(ValueError, match="vod, ideal"):
-        radar_preset("carla")
-    with pytest.raises(ValueError, match="range_res_m"):
-        RadarModel(RadarConfig(range_res_m=0.0))
+    assert RadarConfig.presets() == ("vod", "ideal")
+    assert RadarConfig.preset("vod") == RadarConfig()
+    with pytest.raises(ConfigError, match="vod, ideal"):
+        RadarConfig.preset("carla")
+    with pytest.raises(ConfigError, match=r"^range_res_m: must be > 0"):
+        RadarConfig(range_res_m=0.0)
+
+
+def test_config_round_trips_with_the_materials_by_name():
+    import json
+
+    cfg = RadarConfig.preset("vod", az_fov_deg=30.0)
+    d = json.loads(json.dumps(cfg.to_dict()))  # what a spec file or radsim.json holds
+    assert list(d["materials"]) == list(Material.NAMES)
+    assert RadarConfig.from_dict(d) == cfg
+    # a materials table names only what it changes (by name or code); the rest keep the defaults
+    part = RadarConfig.from_dict({"preset": "ideal", "materials": {"road": {"diffuse_db": -30.0}, 4: {"diffuse_db": -5.0}}})
+    assert part.materials[Material.ROAD] == MaterialRCS(-30.0)
+    assert part.materials[Material.METAL] == MaterialRCS(-5.0)
+    assert part.materials[Material.GLASS] == default_materials()[Material.GLASS]
+    assert not part.has_noise  # the preset's fields
+    for bad, match in (({"materials": {"wood": {"diffuse_db": 0.0}}}, r"^radar\.materials\.wood: unknown material"),
+                       ({"materials": {"road": {"diffuse_exponent": 1.0}}}, r"^radar\.materials\.road\.diffuse_db: required"),
+                       ({"materials": {"glass": {"diffuse_db": 0.0, "specular_width_deg": 0.0}}},
+                        r"^radar\.materials\.glass\.specular_width_deg: must be > 0"),
+                       ({"el_fov_deg": 95.0}, r"^radar\.el_fov_deg: must be < 90"),
+                       ({"fov": 3}, r"^radar\.fov: unknown key")):
+        with pytest.raises(ConfigError, match=match):
+            RadarConfig.from_dict(bad, "radar")
+
+
+def test_model_and_simulator_take_a_dict():
+    from radsim import Simulator
+
+    assert RadarModel({"preset": "vod", "az_fov_deg": 30.0}).config == RadarConfig(az_fov_deg=30.0)
+    sim = Simulator("straight", seed=0, frames=2, lidar=False, radar={"preset": "ideal", "has_noise": True})
+    assert sim.radar_model.config == RadarConfig.preset("ideal", has_noise=True)
+    with pytest.raises(ConfigError, match=r"^radar: must be a preset name \(vod, ideal\)"):
+        Simulator("straight", seed=0, frames=2, lidar=False, radar=3)
+    # one field-of-view source: the ray fan covers the radar's FoV
+    narrow = Simulator("straight", seed=0, frames=2, lidar=False, radar={"az_fov_deg": 30.0, "el_fov_deg": 8.0})
+    d = narrow._radar_dirs
+    assert np.degrees(np.abs(np.arctan2(d[:, 1], d[:, 0]))).max() == pytest.approx(30.0)
+    assert np.degrees(np.abs(np.arcsin(d[:, 2]))).max() == pytest.approx(8.0)
+    with pytest.raises(ConfigError, match=r"^radar_rays\.az_fov_deg: unknown key"):
+        Simulator("straight", seed=0, frames=2, lidar=False, radar_rays={"az_fov_deg": 30.0})
 
 
 def test_ideal_every_return_is_exactly_one_detection():
@@ -132,7 +174,7 @@ def test_detection_probability_follows_swerling1():
     m = RadarModel(cfg)
     r = np.geomspace(3, 99, 60)
     ret = make_returns(sph(r, 0.0, 0.0), instance=np.arange(60), cos_inc=0.4, az_step=0.35 * DEG, el_step=0.35 * DEG)
-    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    snr = m.loop_gain * m.ray_rcs(ret) / r ** 4
     p = swerling1_pd(snr, cfg.false_alarm_rate)
     assert p.min() < 0.2 and p.max() > 0.95  # the test spans the whole curve
     trials = 400
@@ -148,6 +190,152 @@ def test_detection_probability_follows_swerling1():
     assert abs(hits.sum() - trials * p.sum()) < 4 * math.sqrt(trials * np.sum(p * (1 - p)))
 
 
+# --- antenna pattern, reported RCS, near-range noise -------------------------------------------------
+def test_antenna_gain_is_3_db_down_one_way_at_half_a_beamwidth():
+    """Gaussian element beams: one-way -3 dB at half the -3 dB width, so two-way -6 dB (x 1/4 to
+    within the 2 x 10 log10(2) = 6.02 dB of a half-power point); separable in azimuth and elevation."""
+    from radsim.sensors.radar.antenna import AntennaPattern
+
+    cfg = RadarConfig(az_beamwidth_deg=40.0, el_beamwidth_deg=14.0)
+    ant = AntennaPattern(cfg)
+    half = 0.5 * DEG
+    assert ant.gain(20.0 * DEG, 0.0) == pytest.approx(0.25, rel=1e-12)
+    assert ant.gain(0.0, -7.0 * DEG) == pytest.approx(0.25, rel=1e-12)
+    assert ant.gain(20.0 * DEG, 7.0 * DEG) == pytest.approx(0.25 ** 2, rel=1e-12)
+    assert ant.gain(0.0, 0.0) == 1.0
+    az = np.linspace(-60, 60, 13) * DEG
+    np.testing.assert_allclose(ant.gain_db(az, 3 * half), 10 * np.log10(ant.gain(az, 3 * half)), atol=1e-9)
+    # in the direction of points, the same gain
+    xyz = sph(np.full(13, 30.0), az / DEG, 1.5)
+    np.testing.assert_allclose(ant.gain_at(*xyz.T, np.full(13, 30.0)), ant.gain(az, 1.5 * DEG), rtol=1e-12)
+    assert np.all(AntennaPattern(replace(cfg, has_antenna_pattern=False)).gain(az, az) == 1.0)
+
+
+def test_a_point_target_is_reported_at_its_rcs():
+    """An isolated return off boresight (where the antenna loses 7.1 dB two-way): the radar reports
+    ``(P - N) R^4 / (LoopGain G(az, el))`` with the gain compensated, so the mean reported RCS
+    (linear) is the return's RCS: E[P - N] = SNR for the square-law power. Tolerance: 4.5 standard
+    errors of the mean of an exponential (relative std 1) over the detected draws (Pd > 0.999 here)."""
+    cfg = clean(has_noise=False, has_antenna_pattern=True, az_beamwidth_deg=40.0, el_beamwidth_deg=14.0)
+    m = RadarModel(cfg)
+    ret = make_returns(sph(6.0, 20.0, 3.0), cos_inc=1.0, az_step=DEG, el_step=DEG)
+    sigma = m.ray_rcs(ret)[0]
+    g_db = m.antenna.gain_db(20.0 * DEG, 3.0 * DEG)
+    assert g_db == pytest.approx(-6.0206 - 24 * (3 / 14) ** 2 * 1.0034, abs=0.01)  # -7.1 dB
+    snr = 10 ** (m.expected_snr_db(10 * np.log10(sigma), 6.0, 20.0 * DEG, 3.0 * DEG) / 10)
+    assert m.detection_probability(snr) > 0.999
+    rng = np.random.default_rng(21)
+    reported = np.concatenate([m.detect(ret, rng).rcs_dbsm for _ in range(4000)])
+    assert len(reported) > 3990
+    mean = np.mean(10 ** (reported / 10))
+    assert abs(mean / sigma - 1) < 4.5 / math.sqrt(len(reported))
+
+
+def test_near_range_noise_floor_sets_the_detection_probability():
+    """With the noise floor N(R) = 1 + (R_c / R)^m a Swerling-1 cell of expected SNR s is detected
+    with P[(N + s) E > -ln(Pfa) N] = Pfa^(N / (N + s)); binomial counts at three ranges within
+    4.5 sigma."""
+    cfg = clean(has_noise=False, has_near_range_noise=True, near_noise_corner_m=20.0, near_noise_exponent=2.0)
+    m = RadarModel(cfg)
+    assert m.noise_floor(20.0) == pytest.approx(2.0) and m.noise_floor(5.0) == pytest.approx(17.0)
+    r = np.array([4.0, 10.0, 40.0])
+    ret = make_returns(sph(r, [0.0, 20.0, -20.0], 0.0), instance=np.arange(3), cos_inc=[0.9, 0.9, 1.0],
+                       az_step=0.1 * DEG, el_step=0.1 * DEG)
+    snr = m.loop_gain * m.ray_rcs(ret) / r ** 4
+    noise = m.noise_floor(r)
+    p = cfg.false_alarm_rate ** (noise / (noise + snr))
+    assert p.min() < 0.5 < p.max()  # the floor matters here
+    trials = 3000
+    rng = np.random.default_rng(4)
+    hits = np.zeros(3)
+    for _ in range(trials):
+        hits[m.detect(ret, rng).instance] += 1
+    assert np.all(np.abs(hits - trials * p) <= 4.5 * np.sqrt(trials * p * (1 - p)) + 1)
+
+
+# --- range extent of a footprint, CFAR ------------------------------------------------------------------
+def test_footprint_extent_of_a_ray_on_road_wall_and_facing_plate():
+    """L = (|n.e_az| d_az rho + |n.e_el| d_el R) / |n.u|: the road ahead gives R d_el / tan(grazing),
+    a wall parallel to the drive R tan(theta) d_az cos(el), a plate facing the radar 0."""
+    from radsim.sensors.radar.rcs import footprint_extent
+
+    d_az, d_el = 0.5 * DEG, 1.0 * DEG
+    el = -3.0 * DEG  # the road 14.3 m ahead of a radar 0.75 m up
+    r = 0.75 / math.sin(-el)
+    x, z = r * math.cos(el), r * math.sin(el)
+    up = np.array([[0.0, 0.0, 1.0]])
+    L = footprint_extent(up, np.array([x]), np.array([0.0]), np.array([z]), np.array([x]), np.array([r]), d_az, d_el)
+    assert L[0] == pytest.approx(r * d_el / math.tan(-el), rel=1e-9)  # |dR/d(el)| = R / tan(grazing)
+    # a wall at y = 6 m seen at 30 m: incidence theta from its normal, extent along azimuth only
+    p = np.array([30.0 * math.cos(math.asin(6 / 30)), 6.0, 0.0])
+    n = np.array([[0.0, -1.0, 0.0]])
+    rr = np.linalg.norm(p)
+    theta = math.acos(6 / rr)
+    L = footprint_extent(n, *p[:, None], np.array([np.hypot(p[0], p[1])]), np.array([rr]), d_az, d_el)
+    assert L[0] == pytest.approx(rr * math.tan(theta) * d_az, rel=1e-9)
+    L = footprint_extent(np.array([[-1.0, 0.0, 0.0]]), np.array([20.0]), np.array([0.0]), np.array([0.0]),
+                         np.array([20.0]), np.array([20.0]), d_az, d_el)
+    assert L[0] == 0.0
+
+
+def test_interference_map_sums_spread_power_exactly():
+    """Window sums of the prefix-sum map against brute-force overlaps of every interval."""
+    from radsim.sensors.radar.cfar import InterferenceMap
+
+    rng = np.random.default_rng(7)
+    n = 400
+    beam = rng.integers(0, 5, n)
+    mid = rng.uniform(0, 60, n)
+    length = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.05, 8.0, n))  # points and intervals
+    power = rng.exponential(10.0, n)
+    imap = InterferenceMap.build(beam, mid - length / 2, mid + length / 2, power, 0.22)
+    qb = rng.integers(0, 6, 200)  # beam 5 holds nothing
+    x0 = rng.uniform(-2, 60, 200)
+    x1 = x0 + rng.uniform(0, 5, 200)
+    got = imap.window(qb, x0, x1)
+    lo, hi = mid - length / 2, mid + length / 2
+    for i in range(200):
+        same = beam == qb[i]
+        pt = same & (hi - lo < InterferenceMap.POINT_FRACTION * 0.22)
+        sp = same & ~pt
+        want = power[pt & (mid > x0[i]) & (mid <= x1[i])].sum()
+        ov = np.clip(np.minimum(hi[sp], x1[i]) - np.maximum(lo[sp], x0[i]), 0, None)
+        want += (power[sp] * ov / (hi[sp] - lo[sp])).sum()
+        assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+def test_cfar_threshold_follows_the_interference_of_the_training_cells():
+    """A target in one beam with a clutter patch in the same beam a few range cells away: its
+    interference estimate is 1 + (the patch's power in the 2N training cells) / 2N, and it is
+    detected with Pfa^(Z / (1 + SNR)) (Swerling 1, threshold -ln(Pfa) Z). Binomial within 4.5 sigma."""
+    cfg = clean(has_noise=False, has_cfar=True, cfar_training_cells=8, cfar_guard_cells=2)
+    m = RadarModel(cfg)
+    res = cfg.range_res_m
+    # the target at range bin 100 (22.0-22.22 m); clutter returns in bins 104..110 (training cells
+    # are bins 103..110 on the near side of 100 + 2 guard + 8), same direction and Doppler
+    r_t = 100.5 * res
+    r_c = (np.arange(104, 111) + 0.5) * res
+    xyz = sph(np.concatenate([[r_t], r_c]), 0.3, 0.3)
+    ret = make_returns(xyz, instance=[5] + [STATIC] * 7, object_index=[0] + [1] * 7, cos_inc=[0.6] + [0.15] * 7,
+                       az_step=DEG, el_step=DEG)
+    w = m.loop_gain * m.ray_rcs(ret) / np.linalg.norm(xyz, axis=1) ** 4
+    z_expected = 1.0 + w[1:].sum() / 16
+    cells, _ = m.grid.merge(m._seen(ret), ret.body_xyz, m.loop_gain, None, None, False)
+    target = np.flatnonzero(cells.instance == 5)[0]
+    assert cells.interference[target] == pytest.approx(z_expected, rel=1e-9)
+    # without the clutter the same target trains on noise alone
+    alone = make_returns(xyz[:1], instance=5, cos_inc=0.6, az_step=DEG, el_step=DEG)
+    cells0, _ = m.grid.merge(m._seen(alone), alone.body_xyz, m.loop_gain, None, None, False)
+    assert cells0.interference[0] == 1.0
+    snr = w[0]
+    p = cfg.false_alarm_rate ** (z_expected / (1 + snr))
+    p0 = cfg.false_alarm_rate ** (1 / (1 + snr))
+    assert p < 0.5 < p0  # the clutter masks the target
+    trials, rng = 2000, np.random.default_rng(9)
+    hits = sum(int(np.any(m.detect(ret, rng).instance == 5)) for _ in range(trials))
+    assert abs(hits - trials * p) <= 4.5 * math.sqrt(trials * p * (1 - p)) + 1
+
+
 # --- measurement noise ----------------------------------------------------------------------------
 def test_noise_std_per_dimension_follows_sigma_formula():
     cfg = clean(has_detection_loss=False, has_aliasing=False)
@@ -159,7 +347,7 @@ def test_noise_std_per_dimension_follows_sigma_formula():
     n = len(xyz)
     ret = make_returns(xyz, v_r=np.linspace(-8, 8, n), instance=np.arange(n), cos_inc=0.3,
                        az_step=0.45 * DEG, el_step=0.45 * DEG)
-    snr = m._loop_gain * m.ray_rcs(ret) / r ** 4
+    snr = m.loop_gain * m.ray_rcs(ret) / r ** 4
     assert 10 * np.log10(snr).min() < 8 and 10 * np.log10(snr).max() > 25  # resolution- and SNR-limited
     inv = 1 / np.sqrt(2 * snr)
     s_r = cfg.range_res_m * np.sqrt(inv ** 2 + cfg.range_bias_fraction ** 2)
@@ -277,7 +465,7 @@ def test_angle_peaks_limited_per_range_doppler_cell():
 def test_one_angle_peak_fast_path_equals_the_general_selection():
     """k = 1 on sorted groups takes a one-pass path; it must keep exactly the rows the general
     (lexsort) selection keeps, ties included (the first row of equal powers)."""
-    from radsim.sensors.radar import _top_k_per_group
+    from radsim.sensors.radar.cells import top_k_per_group as _top_k_per_group
 
     rng = np.random.default_rng(5)
     group = np.sort(rng.integers(0, 300, 2000))
@@ -301,7 +489,7 @@ def test_one_angle_peak_fast_path_equals_the_general_selection():
 # --- Doppler --------------------------------------------------------------------------------------
 def test_aliasing_folds_into_unambiguous_interval():
     v_max = 20.0
-    cfg = replace(radar_preset("ideal"), has_aliasing=True, v_max_mps=v_max)
+    cfg = replace(RadarConfig.preset("ideal"), has_aliasing=True, v_max_mps=v_max)
     v = np.linspace(-95, 95, 381)
     ret = make_returns(sph(np.linspace(5, 80, 381), 10.0, 0.0), v_r=v)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0))
@@ -319,7 +507,7 @@ def test_aliasing_folds_into_unambiguous_interval():
 def test_micro_doppler_is_added_when_on():
     xyz = sph(np.linspace(5, 40, 50), 0.0, 0.0)
     ret = make_returns(xyz, v_r=2.0, micro=np.linspace(-1.5, 1.5, 50))
-    on = RadarModel(replace(radar_preset("ideal"), has_micro_doppler=True)).detect(ret, np.random.default_rng(0))
+    on = RadarModel(replace(RadarConfig.preset("ideal"), has_micro_doppler=True)).detect(ret, np.random.default_rng(0))
     off = RadarModel("ideal").detect(ret, np.random.default_rng(0))
     np.testing.assert_allclose(on.v_r, 2.0 + ret.micro_v_r)
     np.testing.assert_allclose(off.v_r, 2.0)
@@ -380,7 +568,7 @@ def test_ghosts_are_mirror_images_of_real_returns():
     p = apply_T(inv_T(T_wr), pw)
     u = p / np.linalg.norm(p, axis=1, keepdims=True)
     ret = make_returns(p, v_r=-u @ v_radar, cos_inc=1.0)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar)
     real, ghost = det.subset(det.instance != GHOST), det.subset(det.instance == GHOST)
     assert len(real) == 6 and len(ghost) == 4
@@ -397,6 +585,38 @@ def test_ghosts_are_mirror_images_of_real_returns():
     np.testing.assert_allclose(ghost.v_r, -ug @ v_radar, atol=1e-9)
 
 
+def test_a_plane_with_its_own_loss_attenuates_its_ghosts_by_it():
+    """ReflectingPlane.loss_db (the road's double bounce) replaces the radar's ghost_loss_db for that
+    plane: the same reflectors ghost at RCS - 6 dB across a 6 dB plane, - 10 dB across the default."""
+    plane = _facade()
+    own = ReflectingPlane(plane.point, plane.normal, plane.center, plane.half_extent, plane.along, loss_db=6.0)
+    p = np.array([[15.0, 2.0, 0.8], [25.0, -1.0, 1.5]])
+    ret = make_returns(p, cos_inc=1.0)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True, ghost_loss_db=10.0)
+    for pl, loss in ((plane, 10.0), (own, 6.0)):
+        det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [pl], None, radar_velocity=np.zeros(3))
+        real, ghost = det.subset(det.instance != GHOST), det.subset(det.instance == GHOST)
+        assert len(ghost) == 2
+        np.testing.assert_allclose(ghost.rcs_dbsm, real.rcs_dbsm - loss, atol=1e-9)
+
+
+def test_compensated_velocity_relation_holds_for_every_point_of_the_vod_preset():
+    """v_r - v_r_compensated = -u . v_sensor for every reported point (objects, ghosts under the road
+    and behind walls, false alarms), u from its reported position, v_sensor the radar velocity the
+    odometry reports (exact here): to float32 rounding of the columns (|v| < 40 m/s: ~4e-6 m/s)."""
+    from radsim import Simulator
+
+    sim = Simulator("urban", seed=1, lidar=False, odometry="none")
+    kinds = set()
+    for j in (10, 80, 150):
+        f = sim.frame(j)
+        c = f.radar.astype(np.float64)
+        u = c[:, :3] / np.linalg.norm(c[:, :3], axis=1, keepdims=True)
+        np.testing.assert_allclose(c[:, 4] - c[:, 5], -u @ f.truth.radar_velocity, atol=2e-5)
+        kinds |= set(np.unique(f.truth.radar_instance).tolist())
+    assert {STATIC, GHOST, FALSE_ALARM} <= kinds
+
+
 def test_ghost_doppler_of_a_moving_target_is_the_rate_of_the_mirror_path():
     T_wr = T_from_xyz_rpy([0.0, 0.0, 0.6], [0.0, 0.0, -0.1])
     plane = _facade(5.0)
@@ -406,7 +626,7 @@ def test_ghost_doppler_of_a_moving_target_is_the_rate_of_the_mirror_path():
     v_radar = rotate(inv_T(T_wr), v_radar_w)
     u = p / np.linalg.norm(p)
     ret = make_returns(p[None], v_r=(vp - v_radar) @ u, instance=4, cos_inc=1.0)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True)
     det = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], T_wr, radar_velocity=v_radar,
                                  point_velocity=vp[None])
     g = det.subset(det.instance == GHOST)
@@ -430,7 +650,7 @@ def test_radar_velocity_fitted_from_static_returns_when_not_given():
     v_radar = np.array([7.0, 0.3, 0.0])
     u = p / np.linalg.norm(p, axis=1, keepdims=True)
     ret = make_returns(p, v_r=-u @ v_radar)
-    cfg = replace(radar_preset("ideal"), has_ghosts=True)
+    cfg = replace(RadarConfig.preset("ideal"), has_ghosts=True)
     a = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None, radar_velocity=v_radar)
     b = RadarModel(cfg).detect(ret, np.random.default_rng(0), [plane], None)
     np.testing.assert_allclose(a.v_r, b.v_r, atol=1e-9)
@@ -467,13 +687,15 @@ def test_vod_preset_on_a_street_like_scene():
     assert isinstance(det, RadarDetections) and det.xyz.shape == (len(det), 3)
 
 
-def test_vod_preset_gives_200_to_400_points_a_scan_on_urban():
-    """The issue's target for the default preset (VoD's example scans hold 242-352). Measured on
-    urban seed 0, every 5th frame of the 20 s sequence: 225-394 points, mean 308. Deterministic, so
-    this guards the tuning (range_ref_m) against changes of the scene or the model."""
+def test_vod_preset_gives_vod_like_points_per_scan_on_urban():
+    """VoD's example scans hold 242, 322 and 352 points; the calibration target (issue 11) is the
+    median over scans within 242-352. On urban seed 0, every 20th frame (11 scans over the 20 s
+    drive) the median must lie there. Single scans vary with what the scene puts in view (a bend's
+    facades, an open lot: 5-95 % of 164-378 over the 60 fidelity scans), so each is only checked
+    against a factor 1.5 around the real range (161-528): a guard against a broken model."""
     from radsim import Simulator
 
     sim = Simulator("urban", seed=0, lidar=False)
     counts = np.array([len(sim.frame(j).radar) for j in range(0, len(sim), 20)])
-    assert counts.min() >= 200 and counts.max() <= 400, counts
-    assert 250 <= counts.mean() <= 350, counts.mean()
+    assert 242 <= np.median(counts) <= 352, counts
+    assert counts.min() >= 242 / 1.5 and counts.max() <= 352 * 1.5, counts
