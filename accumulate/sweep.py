@@ -209,14 +209,9 @@ def simulator_options(parameters: dict) -> dict:
             raise ValueError(f"{key}: {head!r} is also given as a whole value")
         sub[field] = value
     if isinstance(options.get("radar"), dict):
-        from radsim.sensors.radar import radar_preset
+        from radsim.sensors.radar import RadarConfig
 
-        fields = dict(options["radar"])
-        base = radar_preset(fields.pop("preset", "vod"))
-        bad = [f for f in fields if f not in {f.name for f in dataclasses.fields(base)}]
-        if bad:
-            raise ValueError(f"radar.{bad[0]}: not a RadarConfig field")
-        options["radar"] = dataclasses.replace(base, **fields)
+        options["radar"] = RadarConfig.from_dict(options["radar"], "radar")  # errors name radar.FIELD
     return options
 
 

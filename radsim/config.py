@@ -32,6 +32,9 @@ class ConfigError(ValueError):
         self.key, self.problem = key, problem
         super().__init__(f"{key}: {problem}" if key else problem)
 
+    def __reduce__(self):  # picklable (worker processes, Ray tasks): rebuilt from (key, problem)
+        return type(self), (self.key, self.problem)
+
     def under(self, prefix: str) -> "ConfigError":
         """The same problem, its key path prefixed (``prefix.key``)."""
         if not prefix:

@@ -108,7 +108,7 @@ def test_every_config_follows_the_convention(cls):
 @pytest.mark.parametrize("cls, field_, value, message", [
     (TimingConfig, "radar_rate_hz", -1, "radar_rate_hz: must be a positive finite rate in Hz, got -1"),
     (TimingConfig, "pose_timing", "gps", "pose_timing: must be one of delivery, radar, lidar, odometry, got 'gps'"),
-    (TimingConfig, "tolerance_s", 0.03, "tolerance_s: 0.03 s is impossible for radar 13.0 Hz"),
+    (TimingConfig, "tolerance_s", 0.02, "tolerance_s: 0.02 s is impossible for radar 13.333333333333334 Hz"),
     (TimingConfig, "radar_jitter_s", float("nan"), "radar_jitter_s: must be >= 0 s, got nan"),
     (LidarConfig, "azimuth_step_deg", 0, "azimuth_step_deg: must be in (0, 10] deg, got 0"),
     (LidarConfig, "elevations_deg", (1.0, 95.0), "elevations_deg: beam angles must lie in (-90, 90) deg, got 95.0"),
@@ -171,3 +171,12 @@ def test_simulator_records_each_config_as_its_plain_dict():
     assert sim.config["labels"] == LabelConfig(center_sigma_m=0.1).to_dict()
     assert sim.config["lidar_config"] == LidarConfig().to_dict()
     assert sim.config["timing"]["radar_jitter_s"] == 0.001 and len(sim.config["lidar_config"]["elevations_deg"]) == 64
+
+
+def test_config_errors_survive_pickling():
+    """Errors raised in worker processes and Ray tasks reach the command line as themselves."""
+    import pickle
+
+    err = pickle.loads(pickle.dumps(ConfigError("radar.az_fov_deg", "must be > 0, got -3")))
+    assert isinstance(err, ConfigError) and str(err) == "radar.az_fov_deg: must be > 0, got -3"
+    assert err.key == "radar.az_fov_deg" and err.problem == "must be > 0, got -3"

@@ -121,7 +121,7 @@ def test_a_parameter_axis_changes_what_it_should(tmp_path):
     ('scenarios = ["urban"]\nseeds = [0]\nestimators = ["em-nope"]', "estimators: unknown ego-motion estimator 'em-nope'"),
     ('scenarios = ["urban"]\nseeds = [0]\ncorrectors = ["dyn-nope"]', "correctors: unknown dynamic corrector 'dyn-nope'"),
     ('scenarios = ["urban"]\nseeds = [0]\nframes = 1', "frames: must be an integer >= 2"),
-    ('scenarios = ["urban"]\nseeds = [0]\n[parameters]\n"radar.nope" = [1]', "radar.nope: not a RadarConfig field"),
+    ('scenarios = ["urban"]\nseeds = [0]\n[parameters]\n"radar.nope" = [1]', "radar.nope: unknown key"),
     ('scenarios = ["urban"]\nseeds = [0]\nseed = 3', "seed: unknown key"),
     ('scenarios = ["urban"\n', "not valid TOML"),
 ])

@@ -362,3 +362,13 @@ def test_writers_refuse_bad_values(tmp_path):
     with pytest.raises(ValueError, match="one word"):
         vf.write_labels(tmp_path / "l.txt", k)
     assert not (tmp_path / "a.bin").exists() and not (tmp_path / "l.txt").exists()
+
+
+def test_format_errors_survive_pickling():
+    """Errors raised in worker processes and Ray tasks reach the command line as themselves."""
+    import pickle
+
+    from radsim.datasets.vod_files import VodFormatError
+
+    err = pickle.loads(pickle.dumps(VodFormatError("radar/training/velodyne/00001.bin", "truncated")))
+    assert isinstance(err, VodFormatError) and str(err) == "radar/training/velodyne/00001.bin: truncated"

@@ -92,10 +92,9 @@ def resolve_source(args, lidar_default: bool = False) -> Source:
 
 
 def _radar_presets() -> tuple[str, ...]:
-    from radsim.sensors import radar_config
+    from radsim.sensors.radar import RadarConfig
 
-    presets = getattr(radar_config.RadarConfig, "presets", None)  # a radsim.config.Config, or the older table
-    return tuple(presets()) if callable(presets) else tuple(radar_config.PRESETS)
+    return RadarConfig.presets()
 
 
 def _check_named(registry, specs, source: Source) -> None:

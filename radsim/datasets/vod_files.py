@@ -55,6 +55,9 @@ class VodFormatError(ValueError):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
 
+    def __reduce__(self):  # picklable (worker processes, Ray tasks): rebuilt from (path, problem)
+        return type(self), (self.path, self.problem)
+
 
 # --------------------------------------------------------------------------------------------
 # atomic writes
