@@ -1,0 +1,516 @@
+"""Mutation testing: do the tests notice when the code is wrong?
+
+    python tools/mutation.py --module radsim/sensors/timing.py [--tests tests/test_timing.py]
+        [--max-mutants N] [--timeout S] [--json OUT.json] [--nice 10] [--show-killed]
+
+For each module, every *mutant* (one small change of the source: an operator swapped, a constant
+changed, a condition negated, a statement removed ...) is written into a temporary copy of the
+project and the tests that cover the module are run against it. A mutant is **killed** when a test
+fails (or the module no longer imports), **timed out** when the tests run past the per-mutant
+limit (an infinite loop: detected too), and **survived** when every test still passes: then either
+a test is missing an assertion, or the mutant is *equivalent* (it cannot change behaviour), which
+is listed in :data:`EQUIVALENT` with the reason. The score is (killed + timed out) / mutants, with
+the equivalent ones left out.
+
+Operators (one mutant per site and operator, never two changes at once):
+
+==================  =============================================================================
+``binop``           ``+ -``, ``* /``, ``// /``, ``% *``, ``** *`` swapped (also in ``x += y``)
+``compare``         ``< <=``, ``> >=``, ``== !=``, ``is``/``is not``, ``in``/``not in`` swapped
+``constant``        integers ``n -> n + 1`` and ``n -> n - 1``, floats ``x -> 2 x`` (``0.0 -> 1.0``),
+                    ``True``/``False`` swapped
+``negate``          the test of ``if`` / ``while`` / ``x if c else y`` / comprehension filters
+                    becomes ``not (test)``
+``boolop``          ``and``/``or`` swapped
+``unary``           ``not x -> x``, ``-x -> x``
+``return``          ``return expr -> return None``
+``delete``          a statement inside a function removed (``pass``): assignments, calls, ``raise``
+==================  =============================================================================
+
+Not mutated: docstrings, f-strings (error-message text), type annotations, imports, ``assert``.
+
+The project is copied to a temporary folder (``__pycache__`` and untracked build output left out),
+so nothing in the working tree changes. Each mutant runs only the tests named for its module in
+:data:`MODULE_TESTS` (or ``--tests``), with ``pytest -x``, in a child process forked from a parent
+that has already imported the third-party packages those tests need (numpy, scipy, pytest ...), so a
+mutant costs the project's import and the tests, not the interpreter's start. The project itself is
+never imported by the parent: each child imports the mutated copy afresh. Tests that read the real
+VoD frames get them through ``RADSIM_VOD_EXAMPLE`` (set to this checkout's ``../shared/vod_example``
+when that exists), as ``tests/conftest.py`` looks for them.
+
+Not part of CI: a module takes minutes (``benchmarks/results/mutation.md``). The machine is shared,
+so by default the run is ``nice``d by 10 and runs one mutant at a time. ``--max-mutants`` takes an
+evenly spread, reproducible subset for a quick look.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: the tests that pin each module (run for each of its mutants); the first module-specific file first
+MODULE_TESTS = {
+    "radsim/sensors/timing.py": ["tests/test_timing.py"],
+    "radsim/datasets/vod_files.py": ["tests/test_vod_files.py", "tests/test_vod_loader.py"],
+    "radsim/datasets/truth_io.py": ["tests/test_truth_io.py"],
+    "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
+    "accumulate/detection/iou.py": ["tests/test_detection_iou.py", "tests/test_detection_eval.py",
+                                    "tests/test_detection_devkit.py"],
+}
+
+#: Mutants that cannot change behaviour, with the reason: (module, the stripped source line,
+#: operator, original -> mutated). Survivors matching an entry are reported as equivalent and left
+#: out of the score.
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
+
+DEFAULT_NICE = 10
+DEFAULT_TIMEOUT_FACTOR = 5.0  # per-mutant limit: this times the unmutated run, at least ...
+MIN_TIMEOUT_S = 10.0  # ... this many seconds
+SKIP_DIRS = {".git", "__pycache__", ".pytest_cache", "mutants", "build", "dist", ".hypothesis",
+             "node_modules", ".eggs"}
+
+_BINOP_SWAP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult,
+               ast.FloorDiv: ast.Div, ast.Mod: ast.Mult, ast.Pow: ast.Mult}
+_CMP_SWAP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
+             ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is, ast.In: ast.NotIn, ast.NotIn: ast.In}
+_DELETABLE = (ast.Assign, ast.AugAssign, ast.AnnAssign, ast.Expr, ast.Raise)
+
+
+@dataclass
+class Mutant:
+    """One change of one module: the source span ``(line, col)..(end_line, end_col)`` (1-based
+    lines, character columns) replaced by ``replacement``."""
+
+    module: str
+    index: int
+    operator: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+    original: str
+    replacement: str
+    source_line: str
+    status: str = "pending"  # killed | survived | timeout | equivalent
+    seconds: float = 0.0
+    reason: str = ""
+
+    @property
+    def key(self) -> tuple[str, str, str, str]:
+        return (self.module, self.source_line, self.operator, f"{self.original} -> {self.replacement}")
+
+    def describe(self) -> str:
+        return f"{self.module}:{self.line}  [{self.operator}]  {self.original}  ->  {self.replacement}"
+
+
+# --------------------------------------------------------------------------------------------
+# finding mutants
+# --------------------------------------------------------------------------------------------
+class _Sites(ast.NodeVisitor):
+    """Collects ``(node, operator, replacement text)`` for every mutation site of a module."""
+
+    def __init__(self):
+        self.sites: list[tuple[ast.AST, str, str]] = []
+        self._function_depth = 0
+
+    # parts that are not behaviour ------------------------------------------------------------
+    def visit_JoinedStr(self, node):  # f-strings: message text
+        return
+
+    def visit_Import(self, node):
+        return
+
+    visit_ImportFrom = visit_Import
+
+    def visit_Assert(self, node):
+        return
+
+    def _visit_body(self, body):
+        start = 1 if body and _is_docstring(body[0]) else 0
+        for stmt in body[start:]:
+            self.visit(stmt)
+
+    def visit_Module(self, node):
+        self._visit_body(node.body)
+
+    def visit_ClassDef(self, node):
+        for d in node.decorator_list:
+            self.visit(d)
+        self._visit_body(node.body)
+
+    def visit_FunctionDef(self, node):
+        for d in node.decorator_list:
+            self.visit(d)
+        for default in node.args.defaults + [d for d in node.args.kw_defaults if d is not None]:
+            self.visit(default)
+        self._function_depth += 1
+        self._visit_body(node.body)
+        self._function_depth -= 1
+
+    visit_AsyncFunctionDef = visit_FunctionDef
+
+    def visit_AnnAssign(self, node):  # the annotation is not behaviour; the value is
+        if node.value is not None:
+            self._statement(node)
+            self.visit(node.value)
+
+    def visit_arg(self, node):
+        return
+
+    # statements -------------------------------------------------------------------------------
+    def _statement(self, node):
+        if self._function_depth and isinstance(node, _DELETABLE):
+            self.sites.append((node, "delete", "pass"))
+
+    def generic_visit(self, node):
+        if isinstance(node, ast.stmt):
+            self._statement(node)
+        super().generic_visit(node)
+
+    def visit_Return(self, node):
+        if node.value is not None and not (isinstance(node.value, ast.Constant) and node.value.value is None):
+            self.sites.append((node, "return", "return None"))
+        self.generic_visit(node)
+
+    def visit_AugAssign(self, node):
+        new = _BINOP_SWAP.get(type(node.op))
+        if new is not None:
+            m = copy.deepcopy(node)
+            m.op = new()
+            self.sites.append((node, "binop", ast.unparse(m)))
+        self.generic_visit(node)
+
+    def _negate(self, test):
+        self.sites.append((test, "negate", f"(not ({ast.unparse(test)}))"))
+
+    def visit_If(self, node):
+        self._negate(node.test)
+        self.generic_visit(node)
+
+    visit_While = visit_If
+    visit_IfExp = visit_If
+
+    def visit_comprehension(self, node):
+        for cond in node.ifs:
+            self._negate(cond)
+        self.generic_visit(node)
+
+    # expressions ------------------------------------------------------------------------------
+    def visit_BinOp(self, node):
+        new = _BINOP_SWAP.get(type(node.op))
+        if new is not None:
+            m = copy.deepcopy(node)
+            m.op = new()
+            self.sites.append((node, "binop", f"({ast.unparse(m)})"))
+        self.generic_visit(node)
+
+    def visit_Compare(self, node):
+        for i, op in enumerate(node.ops):
+            new = _CMP_SWAP.get(type(op))
+            if new is not None:
+                m = copy.deepcopy(node)
+                m.ops[i] = new()
+                self.sites.append((node, "compare", f"({ast.unparse(m)})"))
+        self.generic_visit(node)
+
+    def visit_BoolOp(self, node):
+        m = copy.deepcopy(node)
+        m.op = ast.Or() if isinstance(node.op, ast.And) else ast.And()
+        self.sites.append((node, "boolop", f"({ast.unparse(m)})"))
+        self.generic_visit(node)
+
+    def visit_UnaryOp(self, node):
+        if isinstance(node.op, (ast.Not, ast.USub)):
+            self.sites.append((node, "unary", f"({ast.unparse(node.operand)})"))
+        self.generic_visit(node)
+
+    def visit_Constant(self, node):
+        v = node.value
+        if isinstance(v, bool):
+            self.sites.append((node, "constant", repr(not v)))
+        elif isinstance(v, int):
+            for new in (v + 1, v - 1):
+                self.sites.append((node, "constant", f"({new!r})" if new < 0 else repr(new)))
+        elif isinstance(v, float):
+            new = 1.0 if v == 0.0 else 2.0 * v
+            self.sites.append((node, "constant", f"({new!r})" if new < 0 else repr(new)))
+
+
+def _is_docstring(stmt) -> bool:
+    return isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant) and isinstance(stmt.value.value, str)
+
+
+def _char_col(line: str, byte_col: int) -> int:
+    """ast columns count UTF-8 bytes; string slicing counts characters."""
+    return len(line.encode("utf-8")[:byte_col].decode("utf-8"))
+
+
+def find_mutants(module: str, source: str) -> list[Mutant]:
+    """Every mutant of ``source`` (module path relative to the project root), in source order."""
+    tree = ast.parse(source)
+    lines = source.splitlines(keepends=True)
+    visitor = _Sites()
+    visitor.visit(tree)
+    out = []
+    for node, op, replacement in visitor.sites:
+        line, end_line = node.lineno, node.end_lineno
+        col = _char_col(lines[line - 1], node.col_offset)
+        end_col = _char_col(lines[end_line - 1], node.end_col_offset)
+        original = ast.get_source_segment(source, node) or ast.unparse(node)
+        original = " ".join(original.split())  # one line for the report
+        if len(original) > 80:
+            original = original[:77] + "..."
+        out.append(Mutant(module, 0, op, line, col, end_line, end_col, original, replacement,
+                          lines[line - 1].strip()))
+    out.sort(key=lambda m: (m.line, m.col, m.operator, m.replacement))
+    for i, m in enumerate(out):
+        m.index = i
+    return out
+
+
+def apply_mutant(source: str, m: Mutant) -> str:
+    """``source`` with the mutant's span replaced (the rest of the file byte for byte as it was)."""
+    lines = source.splitlines(keepends=True)
+    head = "".join(lines[:m.line - 1]) + lines[m.line - 1][:m.col]
+    tail = lines[m.end_line - 1][m.end_col:] + "".join(lines[m.end_line:])
+    return head + m.replacement + tail
+
+
+def spread(mutants: list[Mutant], n: int | None) -> list[Mutant]:
+    """At most ``n`` mutants spread evenly over the module (the same subset every run)."""
+    if n is None or n >= len(mutants):
+        return mutants
+    step = len(mutants) / n
+    return [mutants[int(i * step)] for i in range(n)]
+
+
+# --------------------------------------------------------------------------------------------
+# running the tests against a mutant
+# --------------------------------------------------------------------------------------------
+def copy_project(dest: Path) -> Path:
+    """Copy the checkout's files into ``dest``: what git tracks plus untracked files it does not
+    ignore (so new, uncommitted tests count), without caches or build output."""
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            capture_output=True, check=True).stdout.decode().split("\0")
+    for rel in filter(None, listed):
+        src = ROOT / rel
+        if not src.is_file() or any(part in SKIP_DIRS for part in Path(rel).parts):
+            continue  # deleted but not yet committed, or a cache
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, target)
+    return dest
+
+
+def _test_env() -> dict:
+    env = dict(os.environ)
+    shared = ROOT.parent / "shared" / "vod_example"
+    if "RADSIM_VOD_EXAMPLE" not in env and shared.is_dir():
+        env["RADSIM_VOD_EXAMPLE"] = str(shared)
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+def _pytest_args(tests: list[str]) -> list[str]:
+    return [*tests, "-x", "-q", "-p", "no:cacheprovider", "-W", "ignore"]
+
+
+def third_party_imports(workdir: Path, tests: list[str], env: dict) -> list[str]:
+    """Top-level packages (outside the project) that the unmutated tests import."""
+    probe = ("import sys, pytest\n"
+             f"sys.path.insert(0, {str(workdir)!r})\n"
+             f"rc = pytest.main({_pytest_args(tests)!r} + ['--co'])\n"
+             "import json\n"
+             f"root = {str(workdir)!r}\n"
+             "names = sorted({n.split('.')[0] for n, m in list(sys.modules.items()) if m is not None and "
+             "not (getattr(m, '__file__', None) or '').startswith(root)})\n"
+             "print('\\nMODULES ' + json.dumps(names))\n")
+    r = subprocess.run([sys.executable, "-c", probe], cwd=workdir, env=env, capture_output=True, text=True)
+    for line in r.stdout.splitlines():
+        if line.startswith("MODULES "):
+            return [n for n in json.loads(line[8:]) if not n.startswith("_") and n not in
+                    ("radsim", "accumulate", "tests", "conftest", "__main__") and not n.startswith("test_")]
+    return []
+
+
+class Runner:
+    """Runs the chosen tests in the project copy, in forked children of a warmed-up parent."""
+
+    def __init__(self, workdir: Path, tests: list[str], fork: bool = True):
+        self.workdir = workdir
+        self.tests = tests
+        self.fork = fork and hasattr(os, "fork")
+        self.env = _test_env()
+        if self.fork:
+            os.environ.update(self.env)
+            sys.dont_write_bytecode = True  # the mutated module must never be read from a stale .pyc
+            for name in third_party_imports(workdir, tests, self.env):
+                try:
+                    __import__(name)
+                except Exception:  # noqa: BLE001 - a package the tests import lazily; the child imports it
+                    pass
+
+    def run(self, timeout: float) -> tuple[str, float, str]:
+        """``(status, seconds, detail)``: status ``passed``, ``failed`` or ``timeout``."""
+        t0 = time.perf_counter()
+        if not self.fork:
+            try:
+                r = subprocess.run([sys.executable, "-m", "pytest", *_pytest_args(self.tests)], cwd=self.workdir,
+                                   env=self.env, capture_output=True, text=True, timeout=timeout,
+                                   start_new_session=True)
+            except subprocess.TimeoutExpired:
+                return "timeout", time.perf_counter() - t0, ""
+            return ("passed" if r.returncode == 0 else "failed"), time.perf_counter() - t0, _last_line(r.stdout)
+        out = tempfile.TemporaryFile()
+        pid = os.fork()
+        if pid == 0:  # the child: a fresh import of the (mutated) project, then pytest
+            rc = 98
+            try:
+                os.setpgid(0, 0)
+                os.dup2(out.fileno(), 1)
+                os.dup2(out.fileno(), 2)
+                os.chdir(self.workdir)
+                sys.path.insert(0, str(self.workdir))
+                import pytest
+                rc = int(pytest.main(_pytest_args(self.tests)))
+            except BaseException:  # noqa: BLE001 - anything that stops the tests kills the mutant
+                rc = 99
+            finally:
+                os._exit(rc)
+        deadline = t0 + timeout
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                break
+            if time.perf_counter() > deadline:
+                try:
+                    os.killpg(pid, signal.SIGKILL)  # the child and anything it started
+                except ProcessLookupError:
+                    pass
+                os.waitpid(pid, 0)
+                out.close()
+                return "timeout", time.perf_counter() - t0, ""
+            time.sleep(0.005)
+        seconds = time.perf_counter() - t0
+        out.seek(0)
+        text = out.read().decode("utf-8", "replace")
+        out.close()
+        rc = os.waitstatus_to_exitcode(status)
+        return ("passed" if rc == 0 else "failed"), seconds, _last_line(text)
+
+
+def _last_line(text: str) -> str:
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1][:200] if lines else ""
+
+
+def mutate_module(module: str, tests: list[str], max_mutants: int | None, timeout: float | None,
+                  fork: bool = True, log=print) -> dict:
+    """Run every (or ``max_mutants``) mutant of ``module``; returns the summary and the mutants."""
+    source = (ROOT / module).read_text(encoding="utf-8")
+    mutants = spread(find_mutants(module, source), max_mutants)
+    with tempfile.TemporaryDirectory(prefix="radsim_mutation_") as tmp:
+        work = copy_project(Path(tmp) / "project")
+        target = work / module
+        runner = Runner(work, tests, fork=fork)
+        status, base_s, detail = runner.run(timeout=600.0)
+        if status != "passed":
+            raise SystemExit(f"{module}: the tests {' '.join(tests)} fail without any mutation ({detail}); "
+                             "fix them first")
+        limit = timeout if timeout is not None else max(MIN_TIMEOUT_S, DEFAULT_TIMEOUT_FACTOR * base_s)
+        log(f"{module}: {len(mutants)} mutants, tests {' '.join(tests)} ({base_s:.1f} s unmutated, "
+            f"limit {limit:.0f} s per mutant)")
+        t_start = time.perf_counter()
+        stamp = int(time.time()) + 10
+        for i, m in enumerate(mutants):
+            mutated = apply_mutant(source, m)
+            try:
+                compile(mutated, module, "exec")
+            except SyntaxError as e:  # a bug of this tool, not of the module: say so loudly
+                raise RuntimeError(f"mutant {m.describe()} does not compile: {e}") from None
+            target.write_text(mutated, encoding="utf-8")
+            os.utime(target, (stamp + i, stamp + i))  # a new mtime: no .pyc can ever match it
+            result, m.seconds, m.reason = runner.run(limit)
+            m.status = {"failed": "killed", "passed": "survived", "timeout": "timeout"}[result]
+            if m.status == "survived" and m.key in EQUIVALENT:
+                m.status, m.reason = "equivalent", EQUIVALENT[m.key]
+            if m.status == "survived":
+                log(f"  survived  {m.describe()}")
+        elapsed = time.perf_counter() - t_start
+    counts = {s: sum(m.status == s for m in mutants) for s in ("killed", "timeout", "survived", "equivalent")}
+    scored = counts["killed"] + counts["timeout"] + counts["survived"]
+    score = 100.0 * (counts["killed"] + counts["timeout"]) / scored if scored else 100.0
+    return {"module": module, "tests": tests, "mutants": len(mutants), **counts, "score": score,
+            "seconds": elapsed, "baseline_seconds": base_s, "timeout_s": limit,
+            "details": [asdict(m) for m in mutants]}
+
+
+def report(results: list[dict], show_killed: bool = False) -> str:
+    lines = ["| module | mutants | killed | timed out | survived | equivalent | score | time |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| `{r['module']}` | {r['mutants']} | {r['killed']} | {r['timeout']} | {r['survived']} | "
+                     f"{r['equivalent']} | {r['score']:.1f} % | {r['seconds']:.0f} s |")
+    for r in results:
+        shown = [d for d in r["details"] if d["status"] in ("survived", "equivalent") or show_killed]
+        if not shown:
+            continue
+        lines += ["", f"`{r['module']}`:"]
+        for d in shown:
+            extra = f"  ({d['reason']})" if d["status"] == "equivalent" else ""
+            lines.append(f"- {d['status']}: line {d['line']} [{d['operator']}] `{d['original']}` -> "
+                         f"`{d['replacement']}`{extra}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--module", action="append", required=True,
+                    help="module path relative to the project root (repeatable); known: " + ", ".join(MODULE_TESTS))
+    ap.add_argument("--tests", nargs="+", help="test files to run for every mutant (default: MODULE_TESTS)")
+    ap.add_argument("--max-mutants", type=int, help="at most this many mutants per module, spread evenly")
+    ap.add_argument("--timeout", type=float, help=f"seconds per mutant (default {DEFAULT_TIMEOUT_FACTOR:g} x "
+                                                  f"the unmutated run, at least {MIN_TIMEOUT_S:g})")
+    ap.add_argument("--nice", type=int, default=DEFAULT_NICE, help="niceness of the run (default %(default)s)")
+    ap.add_argument("--no-fork", action="store_true", help="start a fresh interpreter per mutant (slower)")
+    ap.add_argument("--json", help="write every mutant and its outcome here")
+    ap.add_argument("--list", action="store_true", help="only list the mutants")
+    ap.add_argument("--show-killed", action="store_true", help="list killed mutants too")
+    args = ap.parse_args(argv)
+    for module in args.module:
+        if not (ROOT / module).is_file():
+            ap.error(f"--module {module}: no such file under {ROOT}")
+        if not args.tests and module not in MODULE_TESTS:
+            ap.error(f"--module {module}: no tests known for it; name them with --tests")
+    if args.list:
+        for module in args.module:
+            for m in spread(find_mutants(module, (ROOT / module).read_text(encoding="utf-8")), args.max_mutants):
+                print(m.describe())
+        return 0
+    if args.nice:
+        os.nice(args.nice)
+    results = []
+    for module in args.module:
+        results.append(mutate_module(module, args.tests or MODULE_TESTS[module], args.max_mutants, args.timeout,
+                                     fork=not args.no_fork))
+    print()
+    print(report(results, args.show_killed))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
