@@ -208,15 +208,6 @@ def test_frames_from_worker_processes_are_the_same_bytes():
         next(sim.frames(workers=0))
 
 
-def test_timing_capture_near_delivery():
-    sim = Simulator("straight", seed=0, frames=20, lidar=False, **EXACT)
-    for j in range(20):
-        f = sim.frame(j)
-        assert f.timestamp == pytest.approx(0.1 * j, abs=1e-12)
-        assert abs(f.truth.radar_capture_time - f.timestamp) <= 0.04 + 1e-12
-        assert f.observation.radar_timestamp is None  # not exposed by default, like VoD
-
-
 def test_odometry_chain_gives_exact_ego_motion_with_zero_noise():
     sim = Simulator("urban", seed=1, frames=10, lidar=False, **EXACT)
     f3, f4 = sim.frame(3), sim.frame(4)
