@@ -1,5 +1,6 @@
 """Pillars, targets, a tiny overfitting run, checkpoints / resume, prediction files and CLIs."""
 import argparse
+import json
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from accumulate.detection.pillars import voxelize
 from accumulate.detection.synthetic import write_dataset
 from accumulate.detection.targets import anchor_classes, assign, decode, direction_bin, encode, make_anchors
 from accumulate.detection.train import Detector, train
-from radsim.datasets.vod_files import KittiLabels, read_labels
+from radsim.datasets.vod_files import KittiLabels, read_labels, write_labels
 
 RANGE = [0.0, -12.8, -3.0, 25.6, 12.8, 2.0]
 
@@ -95,18 +96,44 @@ def _ap_on(det, ds):
     return evaluate(gt, dt, "vod", areas=("entire",)), evaluate(gt, gt, "vod", areas=("entire",))
 
 
+def _perfect_ap(n: int) -> tuple[float, float]:
+    """(R11, R40) of detections equal to the ``n`` counted GT of a class, all with one score.
+
+    Every TP score is the same, so ``get_thresholds`` keeps one threshold per TP while n <= 40
+    (each TP adds a recall 1/n >= 1/40): precision is 1 at indices 0..n-1 and 0 beyond. R40 sums
+    indices 1..40: (n - 1) / 40; R11 counts the indices 0, 4, ..., 40 below n: ceil(n / 4) / 11.
+    From 41 GT on every index is filled (100). No GT: AP 0.
+    """
+    if n == 0:
+        return 0.0, 0.0
+    if n > 40:
+        return 100.0, 100.0
+    return 100.0 * -(-n // 4) / 11, 100.0 * (n - 1) / 40
+
+
 def test_tiny_training_overfits(trained):
     root, ds, run, res, untrained = trained
     losses = [h["loss"] for h in res["history"]]
-    assert losses[-1] < 0.5 * losses[0]
+    # measured over training seeds 0-7: the last epoch's loss is 0.9-1.6 % of the first (2.8-3.0 ->
+    # 0.025-0.045); 5 % leaves 3x the worst seed's ratio
+    assert losses[-1] < 0.05 * losses[0], losses
     det = Detector.load(run / "last.pt")
     after, perfect = _ap_on(det, ds)
     before, _ = _ap_on(untrained, ds)
-    got = after["areas"]["entire"]["bev"]["mean"]["ap40"]
-    ceiling = perfect["areas"]["entire"]["bev"]["mean"]["ap40"]  # < 100: fewer than 41 GT per class
     assert before["areas"]["entire"]["bev"]["mean"]["ap40"] < 5
-    print("train-set BEV mAP (R40)", got, "of at most", ceiling)
-    assert got > 0.3 * ceiling, (got, ceiling)
+    got, ceiling = after["areas"]["entire"]["bev"], perfect["areas"]["entire"]["bev"]
+    print("train-set BEV mAP (R40)", got["mean"]["ap40"], "of at most", ceiling["mean"]["ap40"])
+    for c in ("Car", "Pedestrian", "Cyclist"):  # the ceiling is the exact value of the GT count
+        assert ceiling[c]["ap40"] == pytest.approx(_perfect_ap(ceiling[c]["num_gt"])[1], abs=1e-9)
+    # Trained for 40 epochs on its own 8 frames, the detector finds every pedestrian and cyclist at
+    # the top of its ranking in each of seeds 0-7: AP equals the ceiling. Of the 18 cars it finds 16
+    # or 17 (R40 37.5 or 40.0 of 42.5, one step is one car: 100 / 40 = 2.5). The bound allows one car
+    # more than the worst seed: 3 steps under the ceiling (mean 30.0 +- 0.8 of 30.83 over the seeds).
+    for c in ("Pedestrian", "Cyclist"):
+        assert got[c]["ap40"] == pytest.approx(ceiling[c]["ap40"], abs=1e-9), (c, got[c], ceiling[c])
+    assert got["Car"]["ap40"] >= ceiling["Car"]["ap40"] - 3 * 100 / 40 - 1e-9, got["Car"]
+    # BEV and 3D agree: a box found at BEV IoU > 0.5 has the right height too (the boxes stand on the ground)
+    assert after["areas"]["entire"]["3d"]["mean"]["ap40"] == pytest.approx(got["mean"]["ap40"], abs=1e-9)
 
 
 def test_checkpoint_loads_with_weights_only_and_resume_matches(tmp_path, trained):
@@ -133,6 +160,25 @@ def _args(module, argv):
     return p.parse_args(argv)
 
 
+def _evaluate_cli(gt_dir, pred, tmp_path, protocol="vod") -> dict:
+    out_json = tmp_path / f"eval_{pred.name}_{protocol}.json"
+    assert cli_evaluate.run(_args(cli_evaluate, ["--gt", str(gt_dir), "--pred", str(pred), "--protocol", protocol,
+                                                 "--json", str(out_json)])) == 0
+    return json.loads(out_json.read_text())
+
+
+def _shifted_copy(gt_dir, out_dir, fraction: float):
+    """The GT label files with every box moved ``fraction`` of its length along its heading
+    (camera x-z heading (cos ry, -sin ry)); the 2D boxes, hence the 40 px rule, are unchanged."""
+    out_dir.mkdir()
+    for f in sorted(gt_dir.glob("*.txt")):
+        k = read_labels(f)
+        step = fraction * k.dims[:, 2]
+        k.location = k.location + np.column_stack([step * np.cos(k.rotation_y), 0 * step, -step * np.sin(k.rotation_y)])
+        write_labels(out_dir / f.name, k)
+    return out_dir
+
+
 def test_detect_and_evaluate_clis(tmp_path, trained, capsys):
     root, ds, run, _, _ = trained
     pred = tmp_path / "pred"
@@ -144,10 +190,46 @@ def test_detect_and_evaluate_clis(tmp_path, trained, capsys):
     assert lines and all(len(ln.split(" ")) == 16 for ln in lines)
     k = read_labels(files[0])
     assert np.all(k.score <= 1) and np.all(k.bbox[:, 2] >= k.bbox[:, 0])
-    out_json = tmp_path / "eval.json"
     gt_dir = root / "lidar" / "training" / "label_2"
-    assert cli_evaluate.run(_args(cli_evaluate, ["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)])) == 0
-    assert "corridor" in capsys.readouterr().out and out_json.is_file()
+
+    # the files and the command give the AP of the detector's predictions in memory, to the bit
+    # (prediction files print every number as its shortest round-tripping decimal)
+    res = _evaluate_cli(gt_dir, pred, tmp_path)
+    assert "corridor" in capsys.readouterr().out
+    in_memory, _ = _ap_on(Detector.load(run / "last.pt"), ds)
+    for m in ("3d", "bev"):
+        for c in ("Car", "Pedestrian", "Cyclist", "mean"):
+            for key in ("ap11", "ap40"):
+                assert res["areas"]["entire"][m][c][key] == in_memory["areas"]["entire"][m][c][key], (m, c, key)
+
+    # predictions equal to the GT (score 1 each): the exact value of each class's GT count, in every area
+    exact = _evaluate_cli(gt_dir, gt_dir, tmp_path)
+    counted = 0
+    for area, per_metric in exact["areas"].items():
+        for m, per_class in per_metric.items():
+            for c in ("Car", "Pedestrian", "Cyclist"):
+                n = per_class[c]["num_gt"]
+                counted += n
+                assert (per_class[c]["ap11"], per_class[c]["ap40"]) == pytest.approx(_perfect_ap(n), abs=1e-9), \
+                    (area, m, c, n)
+    assert counted > 0 and exact["areas"]["entire"]["bev"]["Car"]["num_gt"] == 18  # 8 frames x 5 objects, in view
+
+    # Shifted along their length by a fraction s of it, same size and heading, boxes overlap with
+    # IoU (1 - s) / (1 + s) in BEV and in 3D (same height): s = 0.3 gives 0.54, over every threshold;
+    # s = 0.45 gives 0.38, under Car's 0.5 but over Pedestrian's and Cyclist's 0.25. The devkit's
+    # 0.01 rad turn of each detection lowers these by < 0.01.
+    entire = exact["areas"]["entire"]
+    near = _evaluate_cli(gt_dir, _shifted_copy(gt_dir, tmp_path / "s30", 0.3), tmp_path)["areas"]["entire"]
+    far_dir = _shifted_copy(gt_dir, tmp_path / "s45", 0.45)
+    far = _evaluate_cli(gt_dir, far_dir, tmp_path)["areas"]["entire"]
+    paper = _evaluate_cli(gt_dir, far_dir, tmp_path, "paper")["areas"]["entire"]
+    for m in ("3d", "bev"):
+        for c in ("Car", "Pedestrian", "Cyclist"):
+            assert near[m][c]["ap40"] == pytest.approx(entire[m][c]["ap40"], abs=1e-9)
+            assert far[m][c]["ap40"] == pytest.approx(0.0 if c == "Car" else entire[m][c]["ap40"], abs=1e-9)
+            assert far[m][c]["ap11"] == pytest.approx(0.0 if c == "Car" else entire[m][c]["ap11"], abs=1e-9)
+            assert paper[m][c]["ap40"] == 0.0 and paper[m][c]["ap11"] == 0.0
+
     # a frame with no prediction file: skipped (devkit) or counted as empty
     files[0].unlink()
     gt, dt, info = load_pairs(gt_dir, pred, "skip")
