@@ -18,6 +18,12 @@ Each ``--set NAME=ROOT`` is a VoD-layout root (labels in ``ROOT/lidar/training/l
 per set; the first is tabulated in full, all enter the max |difference|. Without the devkit the
 devkit columns are skipped with a message.
 
+``--make-test-data`` instead writes the fixed inputs of ``tests/test_detection_devkit.py`` and the
+devkit's numbers on them, with their provenance (devkit and numba versions, the command, SHA-256 of
+every input file), to ``tests/data/devkit_agreement/``:
+
+  python benchmarks/devkit_agreement.py --make-test-data --devkit-python /work/venvs/devkit/bin/python
+
 Scratch venv: ``python3 -m venv /tmp/devkit && /tmp/devkit/bin/pip install --no-deps vod-tudelft
 && /tmp/devkit/bin/pip install numpy numba``. ``import vod`` also imports its visualisation
 (matplotlib, k3d), which the evaluation never calls: the runner stubs those two modules if they
@@ -26,8 +32,11 @@ are missing rather than installing them.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,6 +46,7 @@ from accumulate.detection.evaluate import CLASSES, DT_HEADING_OFFSET, evaluate
 from accumulate.detection.iou import camera_iou
 from accumulate.detection.io import frame_ids, load_pairs
 from radsim.datasets.vod_files import KittiLabels, kitti_box_corners, project_boxes, read_calib, read_labels, write_labels
+from radsim.sensors.rig import SensorRig
 
 EVAL_CLASSES = list(CLASSES)
 OUR_AREA = {"entire_area": "entire", "roi": "corridor"}
@@ -189,9 +199,130 @@ def devkit_value(dk: dict, area: str, metric: str, cls: str, points: str) -> flo
     return dk["r40"][devkit_area][metric][CLASSES.index(cls)]
 
 
+TEST_DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "devkit_agreement"
+MARGIN = 1e-3  # no detection / GT pair of the test inputs has an IoU this close to a threshold
+
+# Runs inside the devkit's Python: the versions the numbers were made with.
+VERSIONS_RUNNER = r"""
+import importlib.metadata as md, json, sys
+print(json.dumps({"python": sys.version.split()[0],
+                  **{p: md.version(p) for p in ("vod-tudelft", "numba", "numpy")}}))
+"""
+
+
+def _threshold_margin(label_dir: Path, pred_dir: Path) -> float:
+    """Smallest |IoU - threshold| over every pair with IoU > 0 (ours, with the devkit's 0.01 rad)."""
+    gt, dt, _ = load_pairs(label_dir, pred_dir, "skip")
+    margin = np.inf
+    for g, d in zip(gt, dt):
+        for m in ("bev", "3d"):
+            o = camera_iou(d.location, d.dims, d.rotation_y + DT_HEADING_OFFSET, g.location, g.dims, g.rotation_y, m)
+            o = o[o > 0]
+            for t in (0.25, 0.5):
+                if o.size:
+                    margin = min(margin, float(np.abs(o - t).min()))
+    return margin
+
+
+def make_test_inputs(out: Path) -> dict:
+    """The fixed inputs of tests/test_detection_devkit.py, under ``out``:
+
+    - ``perturbed/{label_2,pred}``: 24 frames of ``accumulate.detection.synthetic`` (seed 0, 9 objects
+      within 48 m, so that far ones fall under the 40 px rule), every 6th Car renamed ``Van`` and
+      every 5th Pedestrian ``Person_sitting`` (the KITTI neighbour classes, ignored GT), occlusion
+      0 / 1 / 2 in turn; predictions by :func:`perturb`, with the first perturbation seed that
+      leaves every pair at least ``MARGIN`` from an IoU threshold (so that the devkit's float32 IoU
+      decides every pair as ours does).
+    - ``straddle/{label_2,pred}``: 41 frames, one 4 x 2 m car each at z = 20 m and its detection moved
+      1.325 m along it: IoU 0.5023 as it is, 0.4992 once turned by the devkit's 0.01 rad.
+    """
+    from accumulate.detection.synthetic import write_dataset
+
+    if out.exists():
+        shutil.rmtree(out)
+    rig = SensorRig()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = write_dataset(Path(tmp), n_frames=24, seed=0, n_objects=9, max_range=48.0)
+        labels = out / "perturbed" / "label_2"
+        n_car = n_ped = n_obj = 0
+        for f in sorted((root / "lidar" / "training" / "label_2").glob("*.txt")):
+            k = read_labels(f)
+            for i, c in enumerate(k.cls):
+                if c == "Car":
+                    n_car += 1
+                    k.cls[i] = "Van" if n_car % 6 == 0 else c
+                elif c == "Pedestrian":
+                    n_ped += 1
+                    k.cls[i] = "Person_sitting" if n_ped % 5 == 0 else c
+                k.occluded[i] = n_obj % 3
+                n_obj += 1
+            k.cls = k.cls.astype("<U16")
+            write_labels(labels / f.name, k)
+    for seed in range(100):
+        pred = out / "perturbed" / "pred"
+        if pred.exists():
+            shutil.rmtree(pred)
+        pred.mkdir(parents=True)
+        for f in sorted(labels.glob("*.txt")):
+            rng = np.random.default_rng([seed, int(f.stem)])
+            write_labels(pred / f.name, perturb(read_labels(f), rig.P2, rng))
+        margin = _threshold_margin(labels, pred)
+        if margin >= MARGIN:
+            break
+    else:
+        raise RuntimeError("no perturbation seed keeps every pair clear of the IoU thresholds")
+    for frame in range(41):
+        for sub, x in (("label_2", 0.0), ("pred", 1.325)):
+            k = KittiLabels(np.array(["Car"]), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1),
+                            np.array([[100.0, 100.0, 200.0, 200.0]]), np.array([[1.5, 2.0, 4.0]]),
+                            np.array([[x, 1.5, 20.0]]), np.zeros(1), np.ones(1))
+            write_labels(out / "straddle" / sub / f"{frame:05d}.txt", k)
+    return {"perturbation_seed": seed, "threshold_margin": margin}
+
+
+def file_digests(folder: Path) -> dict[str, str]:
+    """SHA-256 of every file under ``folder`` (relative paths, sorted)."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*.txt"))}
+
+
+def record_devkit_numbers(devkit_python: str, out: Path, inputs: dict) -> dict:
+    """Run the devkit on the test inputs (copies: the runner writes beside the prediction folder)
+    and write ``out/devkit_numbers.json`` with the numbers and their provenance."""
+    sets = ("perturbed", "straddle")
+    with tempfile.TemporaryDirectory() as tmp:
+        pairs = []
+        for name in sets:
+            shutil.copytree(out / name, Path(tmp) / name)
+            pairs.append((Path(tmp) / name / "label_2", Path(tmp) / name / "pred"))
+        numbers = run_devkit(devkit_python, pairs)
+    versions = json.loads(subprocess.run([devkit_python, "-c", VERSIONS_RUNNER], capture_output=True, text=True,
+                                         check=True).stdout)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=TEST_DATA.parents[2], capture_output=True,
+                            text=True).stdout.strip()
+    record = {
+        "provenance": {
+            "devkit": f"vod-tudelft {versions['vod-tudelft']} (numba {versions['numba']}, numpy {versions['numpy']}, "
+                      f"Python {versions['python']})",
+            "devkit_call": "vod.evaluation.Evaluation(label_2).evaluate(pred, current_class=[0, 1, 2]) for R11; "
+                           "kitti_official_evaluate.do_eval(gt, dt, [0, 1, 2], overlaps, False, custom_method=0 | 3) "
+                           "for R40 (benchmarks/devkit_agreement.py, DEVKIT_RUNNER)",
+            "command": "python benchmarks/devkit_agreement.py --make-test-data --devkit-python " + devkit_python,
+            "inputs_made_by": f"benchmarks/devkit_agreement.py make_test_inputs at radsim commit {commit}",
+            **inputs,
+            "sha256": {name: file_digests(out / name) for name in sets},
+        },
+        "sets": {name: {"r11": n["r11"], "r40": n["r40"], "frames": n["frames"]} for name, n in zip(sets, numbers)},
+    }
+    (out / "devkit_numbers.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return record
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--set", action="append", required=True, help="NAME=ROOT")
+    ap.add_argument("--set", action="append", help="NAME=ROOT")
+    ap.add_argument("--make-test-data", action="store_true",
+                    help=f"write the fixed inputs and the devkit's numbers to {TEST_DATA} (needs --devkit-python)")
     ap.add_argument("--variants", type=int, default=5)
     ap.add_argument("--devkit-python", default="/tmp/devkit/bin/python")
     ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "devkit_agreement"))
@@ -200,6 +331,14 @@ def main(argv=None) -> int:
                     help="also evaluate ours with dt_heading_offset=0 (without the devkit's +0.01 rad)")
     args = ap.parse_args(argv)
     have_devkit = Path(args.devkit_python).is_file()
+    if args.make_test_data:
+        if not have_devkit:
+            ap.error(f"--make-test-data: devkit Python {args.devkit_python} not found (see the module docstring)")
+        record = record_devkit_numbers(args.devkit_python, TEST_DATA, make_test_inputs(TEST_DATA))
+        print(json.dumps(record["provenance"] | {"sha256": "..."}, indent=1))
+        return 0
+    if not args.set:
+        ap.error("--set NAME=ROOT is required (or --make-test-data)")
     if not have_devkit:
         print(f"devkit Python {args.devkit_python} not found: devkit columns skipped "
               "(see the module docstring for the scratch venv)")
