@@ -8,10 +8,13 @@ adds a recall of exactly 1/40, so every TP score becomes a threshold: n TPs -> t
 t_0 > ... > t_{n-1} and precision index k >= n is 0. With 41 GT or more a perfect detector
 fills all 41 indices (AP 100); with 40 it fills 0..39 only (R11 10/11 = 90.91, R40 39/40 = 97.5).
 """
+import json
+
 import numpy as np
 import pytest
 
 from accumulate.detection.evaluate import EvalBoxes, evaluate, get_thresholds
+from accumulate.detection.iou import camera_iou
 
 CAR = (1.5, 1.6, 3.9)  # h, w, l
 
@@ -164,3 +167,241 @@ def test_ranges_short_and_long():
     assert ap(res, "SR") == pytest.approx((100, 100))
     assert ap(res, "LR") == pytest.approx((0, 0))
     assert res["areas"]["LR"]["3d"]["Car"]["num_gt"] == 41
+
+
+def test_get_thresholds_80_gt_every_other_tp():
+    # 80 GT, 80 TP scores: each TP adds recall 1/80, the samples lie 1/40 apart. TP 0 is taken (the
+    # sample at recall 0), then a TP whenever its recall is nearer the next sample than the following
+    # TP's: recalls 2/80, 4/80, ... (TPs 1, 3, 5, ...); the last TP always: 1 + 40 = 41 thresholds.
+    scores = np.linspace(1.0, 0.2, 80)
+    want = scores[[0] + list(range(1, 80, 2))]
+    np.testing.assert_array_equal(get_thresholds(scores, 80), want)
+    np.testing.assert_array_equal(get_thresholds(scores[::-1], 80), want)  # any input order
+    # 40 TP of 80 GT: TPs 0, 1, 3, ..., 39 -> 21 thresholds (recall 0 .. 1/2 in steps of 1/40)
+    np.testing.assert_array_equal(get_thresholds(scores[:40], 80), scores[[0] + list(range(1, 40, 2))])
+    # 11 sample points: recall samples 1/10 apart, 20 GT -> every other TP again
+    assert len(get_thresholds(np.linspace(1, 0.1, 20), 20, num_sample_pts=11)) == 11
+
+
+def _curve(res, cls="Car", area="entire", metric="3d"):
+    r = res["areas"][area][metric][cls]
+    return np.array(r["precision"]), np.array(r["recall"])
+
+
+def test_half_the_gt_found_and_the_recall_curve():
+    # 40 frames, each with two identical GT cars and one exact detection: one GT of each frame is
+    # found, the other is a miss (a detection serves one GT). 40 TP of 80 GT: 21 thresholds (above),
+    # precision 1 at indices 0..20. R11: indices 0, 4, ..., 20 -> 6 / 11; R40: indices 1..20 -> 20 / 40.
+    gt = [cat(boxes("Car", car_at(i)), boxes("Car", car_at(i))) for i in range(40)]
+    dt = [boxes("Car", car_at(i), score=1 - i / 100) for i in range(40)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert ap(res) == pytest.approx((100 * 6 / 11, 100 * 20 / 40))
+    precision, recall = _curve(res)
+    np.testing.assert_array_equal(precision, [1.0] * 21 + [0.0] * 20)
+    # recall at threshold k is (2k + ...) / 80, made monotone from the right like precision (the
+    # devkit does both): 40 / 80 at every sampled threshold
+    np.testing.assert_allclose(recall, [0.5] * 21 + [0.0] * 20, rtol=0, atol=1e-15)
+
+
+def test_recall_counts_misses_in_frames_without_detections():
+    # 64 frames with one car detected exactly, then 16 frames with one car and no detection at all
+    # (a chunk of frames without any detection). 64 TP of 80 GT: thresholds at TPs 0, 1, 3, ..., 63
+    # (33), precision 1 there: R11 = 9 / 11 (indices 0..32 step 4), R40 = 32 / 40; recall 64 / 80.
+    gt = [boxes("Car", car_at(i)) for i in range(80)]
+    dt = [boxes("Car", car_at(i), score=1 - i / 200) if i < 64 else empty() for i in range(80)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert ap(res) == pytest.approx((100 * 9 / 11, 100 * 32 / 40))
+    precision, recall = _curve(res)
+    np.testing.assert_array_equal(precision, [1.0] * 33 + [0.0] * 8)
+    np.testing.assert_allclose(recall, [0.8] * 33 + [0.0] * 8, rtol=0, atol=1e-15)
+    # no detection anywhere: AP 0, every GT counted
+    none = evaluate(gt, [empty() for _ in gt], areas=("entire",))
+    assert ap(none) == (0.0, 0.0) and none["areas"]["entire"]["3d"]["Car"]["num_gt"] == 80
+
+
+def test_a_detection_under_40_px_absorbs_its_gt():
+    # 40 GT; 30 detected by normal boxes, 10 by boxes 30 px high (ignored detections) scored above
+    # every TP, so active at every threshold. An ignored detection matched to a counted GT makes it
+    # neither a TP nor a miss (KITTI): the AP equals that of 30 TPs of 40 GT, but recall is 30 / 30
+    # where a miss would make it 30 / 40.
+    gt = [boxes("Car", car_at(i)) for i in range(40)]
+    dt = [boxes("Car", car_at(i), score=1 - i / 100) if i < 30 else
+          boxes("Car", car_at(i), score=2 - i / 100, height_px=30.0) for i in range(40)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert ap(res) == pytest.approx((100 * 8 / 11, 100 * 29 / 40))
+    _, recall = _curve(res)
+    np.testing.assert_allclose(recall[:30], 1.0, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("gt_px, dt_px, counted, dt_ignored", [
+    (40.0, 100.0, False, False),   # GT exactly 40 px high: ignored (height <= 40)
+    (40.5, 100.0, True, False),
+    (100.0, 40.0, True, False),    # a detection exactly 40 px high counts (ignored under 40)
+    (100.0, 39.5, True, True),
+    (100.0, -100.0, True, False),  # a detection box given bottom-up: its height is |bottom - top|
+])
+def test_the_40_px_rule_at_its_edges(gt_px, dt_px, counted, dt_ignored):
+    # 41 frames of one GT car and one detection, plus 41 frames of a lone false positive of the same
+    # height as the detection, scored under the TPs: an ignored false positive costs nothing.
+    gt = [boxes("Car", car_at(i), height_px=gt_px) for i in range(41)] + [empty() for _ in range(41)]
+    dt = ([boxes("Car", car_at(i), score=0.9, height_px=dt_px) for i in range(41)]
+          + [boxes("Car", [10.0, 1.5, 30.0], score=0.95, height_px=dt_px) for _ in range(41)])
+    res = evaluate(gt, dt, areas=("entire",))
+    assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == (41 if counted else 0)
+    if not counted:
+        assert ap(res) == (0.0, 0.0)
+    elif dt_ignored:  # the matches are ignored too: no TP, no FP, no miss -> no threshold, AP 0
+        assert ap(res) == (0.0, 0.0)
+    else:  # 41 TP at 0.9 behind 41 FP at 0.95: precision 1/2 everywhere
+        assert ap(res) == pytest.approx((50.0, 50.0))
+
+
+def test_occlusion_limit():
+    # the devkit ignores GT occluded more than 4 (VoD uses 0-2, so in practice nothing)
+    for occ, n in ((4, 41), (5, 0)):
+        g = [boxes("Car", car_at(i)) for i in range(41)]
+        for b in g:
+            b.occluded[:] = occ
+        res = evaluate(g, [boxes("Car", car_at(i), score=0.5) for i in range(41)], areas=("entire",))
+        assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == n
+        assert ap(res) == pytest.approx((100.0, 100.0) if n else (0.0, 0.0))
+
+
+@pytest.mark.parametrize("area, x, z, inside", [
+    ("corridor", 4.0, 10.0, True), ("corridor", 4.001, 10.0, False), ("corridor", -4.0, 10.0, True),
+    ("corridor", -4.001, 10.0, False), ("corridor", 0.0, 25.0, True), ("corridor", 0.0, 25.001, False),
+    ("corridor", 0.0, -2.0, True),  # the corridor has no near limit
+    ("SR", 25.6, 10.0, True), ("SR", 25.601, 10.0, False), ("SR", -25.6, 10.0, True), ("SR", -25.601, 10.0, False),
+    ("SR", 0.0, 0.0, True), ("SR", 0.0, -0.001, False), ("SR", 0.0, 29.999, True), ("SR", 0.0, 30.0, False),
+    ("LR", 0.0, 30.0, True), ("LR", 0.0, 29.999, False), ("LR", 0.0, 51.2, True), ("LR", 0.0, 51.201, False),
+    ("LR", 25.6, 40.0, True), ("LR", 25.601, 40.0, False), ("LR", -25.6, 40.0, True), ("LR", -25.601, 40.0, False),
+])
+def test_area_limits(area, x, z, inside):
+    # An object is in an area by its bottom-centre location (camera x right, z forward). Outside GT
+    # and detections are ignored: 41 exact detections of 41 GT give 100 inside, no counted GT outside.
+    gt = [boxes("Car", [x, 1.5, z]) for _ in range(41)]
+    dt = [boxes("Car", [x, 1.5, z], score=1 - i / 100) for i in range(41)]
+    res = evaluate(gt, dt, areas=(area, "entire"))
+    assert res["areas"][area]["3d"]["Car"]["num_gt"] == (41 if inside else 0)
+    assert ap(res, area) == pytest.approx((100.0, 100.0) if inside else (0.0, 0.0))
+    assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == 41
+
+
+def test_match_needs_iou_above_the_threshold():
+    # 5 x 2 x 2 m boxes (l, w, h) moved 3 m along their length: overlap 2 of 5 m, IoU 0.4 / 1.6 = 0.25
+    # exactly (dyadic coordinates: the polygon clipping is exact). "Greater than the threshold": a
+    # pedestrian (vod 0.25) at IoU 0.25 is no match. Plain IoU (no 0.01 rad turn) to keep it exact.
+    dims = (2.0, 2.0, 5.0)
+    gt = [boxes("Pedestrian", car_at(i), dims=dims) for i in range(41)]
+    dt = [boxes("Pedestrian", np.add(car_at(i), [3.0, 0, 0]), dims=dims, score=0.5) for i in range(41)]
+    iou = camera_iou(dt[0].location, dt[0].dims, dt[0].rotation_y, gt[0].location, gt[0].dims, gt[0].rotation_y, "3d")
+    assert iou[0, 0] == 0.25
+    assert ap(evaluate(gt, dt, dt_heading_offset=0.0), cls="Pedestrian") == (0.0, 0.0)
+    # moved 2.99 m the IoU is just above: a match
+    dt = [boxes("Pedestrian", np.add(car_at(i), [2.99, 0, 0]), dims=dims, score=0.5) for i in range(41)]
+    assert ap(evaluate(gt, dt, dt_heading_offset=0.0), cls="Pedestrian") == pytest.approx((100, 100))
+
+
+@pytest.mark.parametrize("cls, dims, vod_threshold", [
+    ("Car", CAR, 0.5), ("Pedestrian", (1.7, 0.6, 0.8), 0.25), ("Cyclist", (1.7, 0.6, 1.8), 0.25)])
+def test_protocol_thresholds_per_class(cls, dims, vod_threshold):
+    # moved s of its length along it, a box keeps IoU (1 - s) / (1 + s): s = 0.45 -> 0.379, between
+    # 0.25 and 0.5; s = 0.7 -> 0.176, under both. 41 frames: AP 100 where it matches, else 0.
+    gt = [boxes(cls, car_at(i), dims=dims) for i in range(41)]
+    for s, iou in ((0.45, 0.55 / 1.45), (0.7, 0.3 / 1.7)):
+        dt = [boxes(cls, np.add(car_at(i), [s * dims[2], 0, 0]), dims=dims, score=0.5) for i in range(41)]
+        for protocol, threshold in (("vod", vod_threshold), ("paper", 0.5)):
+            want = (100.0, 100.0) if iou > threshold else (0.0, 0.0)
+            res = evaluate(gt, dt, protocol, areas=("entire",))
+            assert ap(res, cls=cls) == pytest.approx(want), (s, protocol)
+            assert ap(res, metric="bev", cls=cls) == pytest.approx(want), (s, protocol)
+            assert res["iou_thresholds"][cls] == threshold
+
+
+def test_neighbour_classes_absorb_detections():
+    # A Car detection on a Van GT is neither a TP nor an FP for Car (the Van is ignored GT); on a
+    # Truck (no neighbour of Car) or a Cyclist GT it is a false positive. Person_sitting is
+    # Pedestrian's neighbour; Cyclist has none. 41 frames, the real GT detected exactly at score
+    # 0.5, the extra detection on the other box scored 0.9 (ahead of every TP): precision 1/2 if FP.
+    def case(cls, other):
+        gt = [cat(boxes(cls, car_at(i)), boxes(other, [8.0, 1.5, 20.0])) for i in range(41)]
+        dt = [cat(boxes(cls, car_at(i), score=0.5), boxes(cls, [8.0, 1.5, 20.0], score=0.9)) for i in range(41)]
+        return ap(evaluate(gt, dt, areas=("entire",)), cls=cls)
+
+    assert case("Car", "Van") == pytest.approx((100, 100))
+    assert case("Car", "Truck") == pytest.approx((50, 50))
+    assert case("Pedestrian", "Person_sitting") == pytest.approx((100, 100))
+    assert case("Pedestrian", "Van") == pytest.approx((50, 50))
+    assert case("Cyclist", "Person_sitting") == pytest.approx((50, 50))
+    assert case("Car", "Cyclist") == pytest.approx((50, 50))
+    # another class's GT that is itself ignored (30 px high) still does not absorb anything
+    gt = [cat(boxes("Car", car_at(i)), boxes("Cyclist", [8.0, 1.5, 20.0], height_px=30)) for i in range(41)]
+    dt = [cat(boxes("Car", car_at(i), score=0.5), boxes("Car", [8.0, 1.5, 20.0], score=0.9)) for i in range(41)]
+    assert ap(evaluate(gt, dt, areas=("entire",))) == pytest.approx((50, 50))
+
+
+def test_eval_boxes_from_label_fields():
+    from radsim.datasets.vod_files import KittiLabels
+
+    k = KittiLabels(np.array(["Car", "Cyclist"]), np.array([3, 4]), np.array([1, 2]), np.zeros(2),
+                    np.array([[1.0, 2, 3, 4], [5, 6, 7, 8]]), np.array([[1.5, 1.6, 3.9], [1.7, 0.6, 1.8]]),
+                    np.array([[0.0, 1.5, 10], [2, 1.5, 20]]), np.array([0.1, 0.2]), np.array([0.7, 0.8]))
+    e = EvalBoxes.from_kitti(k)
+    assert e.name.tolist() == ["Car", "Cyclist"] and e.occluded.tolist() == [1, 2] and len(e) == 2
+    np.testing.assert_array_equal(e.bbox, k.bbox)
+    np.testing.assert_array_equal(e.location, k.location)
+    np.testing.assert_array_equal(e.dims, k.dims)
+    np.testing.assert_array_equal(e.rotation_y, k.rotation_y)
+    np.testing.assert_array_equal(e.score, [0.7, 0.8])
+
+    class NoScore:  # ground truth read by a tool that keeps no score column: scores 0
+        cls, occluded, bbox, location, dims, rotation_y = k.cls[:1], k.occluded[:1], k.bbox[0], k.location[0], \
+            k.dims[0], k.rotation_y[:1]
+
+    e = EvalBoxes.from_kitti(NoScore)
+    assert e.bbox.shape == (1, 4) and e.location.shape == (1, 3) and e.dims.shape == (1, 3)
+    np.testing.assert_array_equal(e.score, [0.0])
+
+
+def test_mean_and_frame_count_checks():
+    gt = [boxes("Car", car_at(i)) for i in range(41)]
+    dt = [boxes("Car", car_at(i), score=0.5) for i in range(41)]
+    res = evaluate(gt, dt, areas=("entire",))
+    # Car 100, Pedestrian and Cyclist have no GT: AP 0 (as the devkit); the mean is over the three
+    assert res["areas"]["entire"]["3d"]["mean"]["ap40"] == pytest.approx(100 / 3)
+    assert res["areas"]["entire"]["bev"]["mean"]["ap11"] == pytest.approx(100 / 3)
+    assert res["num_frames"] == 41
+    with pytest.raises(ValueError, match="41 GT frames but 40 prediction frames"):
+        evaluate(gt, dt[:40])
+
+
+def test_no_frames_at_all():
+    res = evaluate([], [], areas=("entire",))
+    assert res["num_frames"] == 0
+    for c in ("Car", "Pedestrian", "Cyclist"):
+        assert ap(res, cls=c) == (0.0, 0.0) and res["areas"]["entire"]["3d"][c]["num_gt"] == 0
+
+
+def test_json_result_and_table():
+    from accumulate.detection.evaluate import format_table, without_curves
+
+    gt = [boxes("Car", car_at(i)) for i in range(40)]
+    dt = [boxes("Car", car_at(i), score=1 - i / 100) for i in range(40)]
+    res = evaluate(gt, dt, areas=("entire", "corridor"))
+    slim = without_curves(res)
+    car = slim["areas"]["corridor"]["bev"]["Car"]
+    assert set(car) == {"ap11", "ap40", "num_gt"} and car["num_gt"] == 40
+    assert car["ap40"] == pytest.approx(97.5)
+    assert "precision" in res["areas"]["corridor"]["bev"]["Car"]  # the input keeps its curves
+    json.dumps(slim)  # plain JSON
+    table = format_table(res).splitlines()
+    assert table[0] == "protocol vod: IoU Car 0.5, Pedestrian 0.25, Cyclist 0.25; 40 frames"
+    assert table[1].split() == ["area", "metric", "points", "Car", "Pedestrian", "Cyclist", "mean"]
+    assert set(table[2]) == {"-"} and len(table[2]) == len(table[1])
+    rows = {tuple(line.split()[:3]): line for line in table[3:-1]}
+    assert len(rows) == 2 * 2 * 2  # areas x metrics x (R11, R40)
+    # perfect on 40 cars: R11 90.91, R40 97.50; no pedestrians or cyclists: 0.00 with 0 counted
+    assert rows[("corridor", "3d", "R40")].split()[3:] == ["97.50", "(40)", "0.00", "(", "0)", "0.00", "(", "0)", "32.50"]
+    assert rows[("entire", "bev", "R11")].split()[3:5] == ["90.91", "(40)"]
+    assert table[-1] == "(n) = ground-truth objects counted per class"
+

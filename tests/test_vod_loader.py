@@ -1,22 +1,20 @@
 """VodDataset on the real example frames, on generated trees (splits, stacks, clips, broken
-trees and radsim.json), and the truth sidecar."""
+trees and radsim.json), and the truth sidecar attached to frames (its format: test_truth_io.py)."""
 from __future__ import annotations
 
 import json
 import re
 import shutil
-import zipfile
 
 import numpy as np
 import pytest
 
 from radsim.datasets import vod_files as vf
-from radsim.datasets.truth_io import load_truth, save_truth, truth_to_arrays
+from radsim.datasets.truth_io import save_truth
 from radsim.datasets.vod import VodDataset
 from radsim.datasets.vod_files import VodFormatError
-from radsim.frame import FALSE_ALARM, STATIC, ObjectStates, Truth
-from radsim.geometry import T_from_xyz_rpy
 from radsim.sensors.rig import VOD_T_CAMERA_LIDAR, VOD_T_CAMERA_RADAR
+from test_truth_io import assert_truth_equal, make_truth
 
 REAL_IDS = ["00549", "01047", "01201"]
 
@@ -207,69 +205,6 @@ def test_malformed_file_surfaces_with_its_name(tree):
 
 
 # ------------------------------------------------------------------------------ truth sidecar
-def make_truth(rng, n=20, m=30, k=3) -> Truth:
-    inst = rng.integers(-3, k, n)
-    true_xyz = rng.normal(size=(n, 3))
-    true_xyz[inst == FALSE_ALARM] = np.nan
-    return Truth(
-        radar_capture_time=1.2345, T_world_radar=T_from_xyz_rpy(rng.normal(size=3), rng.normal(size=3)),
-        radar_velocity=rng.normal(size=3), radar_angular_velocity=rng.normal(size=3),
-        radar_instance=inst.astype(np.int64), radar_true_xyz=true_xyz,
-        radar_body_xyz=np.where((inst >= 0)[:, None] | (inst == STATIC)[:, None], rng.normal(size=(n, 3)), np.nan),
-        lidar_time=1.3, T_world_lidar=T_from_xyz_rpy(rng.normal(size=3), rng.normal(size=3)),
-        lidar_instance=rng.integers(-1, k, m).astype(np.int64),
-        objects=ObjectStates(track_id=np.arange(k, dtype=np.int64), cls=np.array(["Car", "Pedestrian", "Cyclist"][:k]),
-                             size=rng.uniform(1, 4, (k, 3)),
-                             T_world_object=T_from_xyz_rpy(rng.normal(size=(k, 3)), np.zeros((k, 3))),
-                             velocity=rng.normal(size=(k, 3)), angular_velocity=rng.normal(size=(k, 3))),
-        T_world_ego=T_from_xyz_rpy([1, 2, 0], [0, 0, 0.3]))
-
-
-def assert_truth_equal(a: Truth, b: Truth):
-    for name, arr in truth_to_arrays(a).items():
-        np.testing.assert_array_equal(truth_to_arrays(b)[name], arr, err_msg=name)
-    assert isinstance(b.radar_capture_time, float) and isinstance(b.lidar_time, float)
-
-
-def test_truth_round_trip_and_deterministic_bytes(tmp_path):
-    t = make_truth(np.random.default_rng(0))
-    save_truth(tmp_path / "a.npz", t)
-    save_truth(tmp_path / "b.npz", t)
-    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
-    back = load_truth(tmp_path / "a.npz")
-    assert_truth_equal(t, back)
-    assert back.objects.cls.dtype.kind == "U"
-    with np.load(tmp_path / "a.npz", allow_pickle=False) as z:  # plain npz, no pickles anywhere
-        assert "objects_T_world_object" in z.files and all(z[k].dtype != object for k in z.files)
-    # empty scans and no objects
-    e = make_truth(np.random.default_rng(1), n=0, m=0, k=0)
-    save_truth(tmp_path / "e.npz", e)
-    assert_truth_equal(e, load_truth(tmp_path / "e.npz"))
-
-
-def test_truth_errors(tmp_path):
-    with pytest.raises(VodFormatError, match="missing file"):
-        load_truth(tmp_path / "none.npz")
-    (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(VodFormatError, match="junk.npz: not a readable .npz"):
-        load_truth(tmp_path / "junk.npz")
-    np.savez(tmp_path / "part.npz", radar_capture_time=np.array(1.0))
-    with pytest.raises(VodFormatError, match=r"part.npz: missing keys T_world_radar, .*objects_track_id"):
-        load_truth(tmp_path / "part.npz")
-    # a pickled object array is refused by np.load itself and reported with the file name
-    arrays = truth_to_arrays(make_truth(np.random.default_rng(0)))
-    arrays["objects_cls"] = np.array(["Car", "Pedestrian", "Cyclist"], dtype=object)
-    np.savez(tmp_path / "pickle.npz", **arrays)
-    with pytest.raises(VodFormatError, match="pickle.npz: not a readable .npz"):
-        load_truth(tmp_path / "pickle.npz")
-    arrays = truth_to_arrays(make_truth(np.random.default_rng(0)))
-    arrays["radar_true_xyz"] = arrays["radar_true_xyz"][:-1]
-    np.savez(tmp_path / "len.npz", **arrays)
-    with pytest.raises(VodFormatError, match="len.npz: radar_true_xyz has shape"):
-        load_truth(tmp_path / "len.npz")
-    assert zipfile.is_zipfile(tmp_path / "len.npz")
-
-
 def test_truth_attached_and_meta_sequences(tree):
     """A tree with radsim.json and ground_truth/: clips, sequence numbers and timestamps come from
     the JSON, each frame's truth from its own sidecar."""
