@@ -405,3 +405,16 @@ def test_json_result_and_table():
     assert rows[("entire", "bev", "R11")].split()[3:5] == ["90.91", "(40)"]
     assert table[-1] == "(n) = ground-truth objects counted per class"
 
+
+def test_table_keeps_every_digit_with_many_gt():
+    # 41 frames x 25 cars (5 m apart along z), all detected: AP 100 with 1025 GT, printed whole
+    from accumulate.detection.evaluate import format_table
+
+    row = [[0.0, 1.5, 10.0 + 5 * k] for k in range(25)]
+    gt = [boxes("Car", row) for _ in range(41)]
+    dt = [boxes("Car", row, score=0.5) for _ in range(41)]
+    res = evaluate(gt, dt, areas=("entire",), metrics=("bev",))
+    assert res["areas"]["entire"]["bev"]["Car"]["num_gt"] == 1025
+    table = format_table(res).splitlines()
+    r40 = next(line for line in table if line.startswith("entire") and " R40 " in line)
+    assert r40.split()[3:5] == ["100.00", "(1025)"]

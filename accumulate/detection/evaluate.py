@@ -302,8 +302,8 @@ def format_table(result: dict) -> str:
     for area, per_metric in result["areas"].items():
         for m, per_cls in per_metric.items():
             for k, label in (("ap11", "R11"), ("ap40", "R40")):
-                cells = "".join(f"{per_cls[c][k]:>7.2f} ({per_cls[c]['num_gt']:>2})"[-12:].rjust(12)
-                                for c in classes)
+                # a cell is 12 wide; 1000 GT or more widen it (never cut: that dropped leading digits)
+                cells = "".join(f"{per_cls[c][k]:>7.2f} ({per_cls[c]['num_gt']:>2})".rjust(12) for c in classes)
                 lines.append(f"{area:<9}{m:<7}{label:<7}{cells}{per_cls['mean'][k]:>9.2f}")
     lines.append("(n) = ground-truth objects counted per class")
     return "\n".join(lines)
