@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from accumulate.detection.iou import bev_iou, camera_iou, iou3d, nearest_bev_iou
+from accumulate.detection.iou import bev_corners, bev_iou, camera_iou, iou3d, nearest_bev_iou, paired_intersection_area
 from accumulate.detection.nms import multiclass_nms, rotated_nms
 
 
@@ -134,3 +134,105 @@ def test_rotated_nms_constructed_overlaps():
     keep = multiclass_nms(boxes, scores, np.array([0, 1, 0, 0, 0]), 0.01)
     assert sorted(keep.tolist()) == [0, 1, 2, 3]
     assert rotated_nms(np.zeros((0, 5)), np.zeros(0), 0.1).tolist() == []
+
+
+def test_bev_corners_counter_clockwise():
+    # a 4 x 2 box at (1, 2) turned 90 deg: its length axis points along +y
+    c = bev_corners([[1.0, 2.0, 4.0, 2.0, np.pi / 2]])  # array-likes are accepted
+    np.testing.assert_allclose(c[0], [[2, 4], [0, 4], [0, 0], [2, 0]], atol=1e-12)
+    # counter-clockwise: the shoelace sum is +l w for any box
+    rng = np.random.default_rng(3)
+    boxes = _random_boxes(rng, 20)
+    c = bev_corners(boxes)
+    signed = 0.5 * (c[:, :, 0] * np.roll(c[:, :, 1], -1, 1) - np.roll(c[:, :, 0], -1, 1) * c[:, :, 1]).sum(1)
+    np.testing.assert_allclose(signed, boxes[:, 2] * boxes[:, 3], rtol=1e-12)
+    np.testing.assert_allclose(c.mean(1), boxes[:, :2], atol=1e-12)
+
+
+def test_small_boxes_are_not_skipped_by_the_quick_rejection():
+    # 0.3 m squares 0.1 m apart in x and y: overlap 0.2 x 0.2, IoU 0.04 / (0.09 + 0.09 - 0.04) = 2 / 7.
+    # The circumscribed circles (radius 0.212 m each) overlap, so the pair must be computed.
+    for d in (0.1, -0.1):
+        got = bev_iou([[0.0, 0.0, 0.3, 0.3, 0.0]], [[d, d, 0.3, 0.3, 0.0]])[0, 0]
+        assert got == pytest.approx(2 / 7, abs=1e-12)
+    assert paired_intersection_area([[0, 0, 0.3, 0.3, 0], [0, 0, 2, 2, 0], [0, 0, 2, 2, 0]],
+                                    [[0.1, 0.1, 0.3, 0.3, 0], [1, 1, 2, 2, 0], [3, 0, 2, 2, 0]]) == \
+        pytest.approx([0.04, 1.0, 0.0], abs=1e-12)
+
+
+def test_degenerate_boxes_give_zero_not_nan():
+    flat = [[0.0, 0.0, 0.0, 0.0, 0.0]]
+    assert bev_iou(flat, flat)[0, 0] == 0.0
+    assert iou3d([[0, 0, 0, 0, 0, 0, 0.0]], [[0, 0, 0, 0, 0, 0, 0.0]])[0, 0] == 0.0
+    assert bev_iou(np.zeros((0, 5)), [[0, 0, 1, 1, 0]]).shape == (0, 1)
+    assert bev_iou([[0, 0, 1, 1, 0]], np.zeros((0, 5))).shape == (1, 0)
+
+
+def _overlap_1d(lo_a, hi_a, lo_b, hi_b):
+    return max(0.0, min(hi_a, hi_b) - max(lo_a, lo_b))
+
+
+def test_iou3d_against_the_clipped_footprint_times_the_height_overlap():
+    # radar boxes [x, y, z, l, w, h, yaw], z up and centred: footprint by Sutherland-Hodgman, the
+    # vertical overlap of [z - h/2, z + h/2], volumes l w h
+    rng = np.random.default_rng(4)
+    n = 40
+    a = np.column_stack([rng.uniform(-2, 2, (n, 2)), rng.uniform(-1, 1, n), rng.uniform(0.5, 5, (n, 2)),
+                         rng.uniform(0.5, 2.5, n), rng.uniform(-4, 4, n)])
+    b = a + np.column_stack([rng.uniform(-1.5, 1.5, (n, 3)), rng.uniform(-0.4, 0.4, (n, 3)), rng.uniform(-1, 1, n)])
+    got = iou3d(a, b)
+    ref = np.zeros((n, n))
+    for i, x in enumerate(a):
+        for j, y in enumerate(b):
+            inter = _area(_clip(_corners_ref(x[[0, 1, 3, 4, 6]]), _corners_ref(y[[0, 1, 3, 4, 6]])))
+            inter *= _overlap_1d(x[2] - x[5] / 2, x[2] + x[5] / 2, y[2] - y[5] / 2, y[2] + y[5] / 2)
+            ref[i, j] = inter / (x[3] * x[4] * x[5] + y[3] * y[4] * y[5] - inter)
+    assert (np.diag(ref) > 0).mean() > 0.5 and (ref == 0).any()
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+
+
+def test_camera_iou_against_the_kitti_reading_of_the_label_fields():
+    # KITTI camera boxes: bottom centre (x, y, z), dims (h, w, l), heading (cos ry, -sin ry) in the
+    # x-z plane, i.e. a BEV box [x, z, l, w, -ry]; the box spans [y - h, y] (camera y points down)
+    rng = np.random.default_rng(5)
+    n = 30
+    loc_a = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(1, 2, n), rng.uniform(8, 12, n)])
+    dims_a = np.column_stack([rng.uniform(0.5, 2, n), rng.uniform(0.5, 1.5, n), rng.uniform(2, 5, n)])
+    ry_a = rng.uniform(-3, 3, n)
+    loc_b = loc_a + rng.uniform(-1, 1, (n, 3)) * [1.5, 0.5, 1.5]
+    dims_b = dims_a * rng.uniform(0.7, 1.3, (n, 3))
+    ry_b = ry_a + rng.uniform(-0.5, 0.5, n)
+    got3, gotb = (camera_iou(loc_a, dims_a, ry_a, loc_b, dims_b, ry_b, m) for m in ("3d", "bev"))
+    ref3, refb = np.zeros((n, n)), np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            ba = (loc_a[i, 0], loc_a[i, 2], dims_a[i, 2], dims_a[i, 1], -ry_a[i])
+            bb = (loc_b[j, 0], loc_b[j, 2], dims_b[j, 2], dims_b[j, 1], -ry_b[j])
+            inter = _area(_clip(_corners_ref(ba), _corners_ref(bb)))
+            refb[i, j] = inter / (ba[2] * ba[3] + bb[2] * bb[3] - inter)
+            inter *= _overlap_1d(loc_a[i, 1] - dims_a[i, 0], loc_a[i, 1], loc_b[j, 1] - dims_b[j, 0], loc_b[j, 1])
+            ref3[i, j] = inter / (np.prod(dims_a[i]) + np.prod(dims_b[j]) - inter)
+    assert (np.diag(ref3) > 0).mean() > 0.5 and (ref3 < refb - 0.05).any()
+    np.testing.assert_allclose(gotb, refb, atol=1e-9)
+    np.testing.assert_allclose(got3, ref3, atol=1e-9)
+    with pytest.raises(ValueError, match="metric must be 'bev' or '3d'"):
+        camera_iou(loc_a, dims_a, ry_a, loc_b, dims_b, ry_b, "2d")
+
+
+@pytest.mark.parametrize("yaw, swapped", [
+    (np.pi / 4 - 0.01, False), (np.pi / 4 + 0.01, True), (3 * np.pi / 4 - 0.01, True), (3 * np.pi / 4 + 0.01, False),
+    (-np.pi / 2 + 0.1, True), (np.pi - 0.1, False), (2 * np.pi + np.pi / 2, True), (-np.pi + 0.2, False),
+])
+def test_nearest_bev_iou_snaps_to_the_nearest_axis(yaw, swapped):
+    # a 4 x 2 box snapped to the axes: against the same box at yaw 0, IoU 1 unswapped, 2 x 2 / 12 swapped
+    got = nearest_bev_iou([[0, 0, 4, 2, yaw]], [[0, 0, 4, 2, 0.0]])[0, 0]
+    assert got == pytest.approx(1 / 3 if swapped else 1.0)
+
+
+def test_nearest_bev_iou_of_offset_rectangles():
+    # x [-2, 2] y [-1, 1] against x [0, 2] y [-0.5, 1.5]: overlap 2 x 1.5 = 3, union 8 + 4 - 3 = 9
+    assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[1, 0.5, 2, 2, 0]])[0, 0] == pytest.approx(1 / 3)
+    assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[3, 0.5, 2, 2, 0]])[0, 0] == 0.0  # touching at x = 2
+    assert nearest_bev_iou([[0, 0, 0, 0, 0]], [[0, 0, 0, 0, 0]])[0, 0] == 0.0
+    got = nearest_bev_iou([[0, 0, 4, 2, 0], [5, 5, 1, 1, 0]], [[1, 0.5, 2, 2, 0], [0, 0, 4, 2, 0], [5, 5.5, 1, 1, 0]])
+    np.testing.assert_allclose(got, [[1 / 3, 1, 0], [0, 0, 1 / 3]], atol=1e-12)
