@@ -501,6 +501,8 @@ def main(argv=None) -> int:
         return 0
     if args.nice:
         os.nice(args.nice)
+    # a plain `kill` ends the run through SystemExit, so that the temporary copy is removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     results = []
     for module in args.module:
         results.append(mutate_module(module, args.tests or MODULE_TESTS[module], args.max_mutants, args.timeout,
