@@ -372,3 +372,11 @@ def test_odometry_sample_nearest_with_ties_to_the_earlier():
     assert clock.pose_time(1) == pytest.approx(0.073, abs=1e-12)
     clock = Clock(TimingConfig(pose_timing="odometry", lidar_timestamp_error_s=0.0123, odometry_reference="lidar"), 0, 0)
     assert clock.pose_time(2) == pytest.approx(0.21, abs=1e-12)  # 212.3 ms -> 210 ms
+
+
+def test_jitter_is_drawn_whatever_its_size_and_scan_counters_may_be_whole_floats():
+    # a slow radar allows a large jitter (1 s at 0.2 Hz is under a quarter of its 5 s period)
+    cfg = TimingConfig(radar_rate_hz=0.2, lidar_rate_hz=0.1, radar_jitter_s=1.0, tolerance_s=30.0)
+    clock = Clock(cfg, seed=1, sequence=0)
+    assert clock.capture_time(3) == 3 / 0.2 + _first_normal(1, (0, 5, 3), 1.0)
+    assert clock.capture_time(3.0) == clock.capture_time(np.int64(3)) == clock.capture_time(3)

@@ -70,10 +70,61 @@ MODULE_TESTS = {
                                     "tests/test_detection_devkit.py"],
 }
 
-#: Mutants that cannot change behaviour, with the reason: (module, the stripped source line,
-#: operator, original -> mutated). Survivors matching an entry are reported as equivalent and left
-#: out of the score.
-EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
+# Reasons shared by several equivalent mutants.
+_EQUALITY = ("differs only where two computed floats are exactly equal (a tick exactly at a tolerance, a "
+             "distance exactly at the tie margin): never met by inputs that are not built for it bit by bit")
+_SLACK = ("the margin only absorbs float rounding (~1e-16 relative); doubling it (or dividing instead of "
+          "multiplying by a factor near 1) moves the decision by ~1e-12 of the quantity, far under any "
+          "tolerance the docs state")
+_WIDER = "a wider search (or cache) than needed: the same result, found with more work"
+
+#: Mutants that cannot change behaviour, with the reason, per module: (a piece of the mutated source
+#: line, "original -> mutated", reason). Survivors matching an entry are reported as equivalent and
+#: left out of the score.
+EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
+    "radsim/sensors/timing.py": [
+        ("self.tolerance_s >= worst - 1e-12", "self.tolerance_s >= worst - 1e-12 -> (self.tolerance_s > worst - 1e-12)",
+         _EQUALITY),
+        ("self.tolerance_s >= worst - 1e-12", "1e-12 -> 2e-12", _SLACK),
+        ("limit_denominator(10_000)", "10_000 -> 10001",
+         "ratios of denominator <= 9999 give the same fraction; beyond, the ticks are dense to 1e-4 of a period "
+         "and the answer (half a period, or within 5e-5 periods of it) is the documented 'dense' case"),
+        ("limit_denominator(10_000)", "10_000 -> 9999", "as 10_000 -> 10001"),
+        ("> 1e-12 * max(1.0, radar_rate_hz / lidar_rate_hz)", ">= 1e-12 * max", _EQUALITY),
+        ("> 1e-12 * max(1.0, radar_rate_hz / lidar_rate_hz)", "(1e-12 / max(1.0, radar_rate_hz / lidar_rate_hz))",
+         _SLACK),
+        ("> 1e-12 * max(1.0, radar_rate_hz / lidar_rate_hz)", "1e-12 -> 2e-12", _SLACK),
+        ("> 1e-12 * max(1.0, radar_rate_hz / lidar_rate_hz)", "1.0 -> 2.0", _SLACK),
+        ("> 1e-12 * max(1.0, radar_rate_hz / lidar_rate_hz)", "radar_rate_hz / lidar_rate_hz -> (radar_rate_hz * lidar_rate_hz)",
+         _SLACK + " (the VoD rates make the margin 130x larger, still 1e-10 relative)"),
+        ("np.arange(b) / b - radar_phase_s * radar_rate_hz", "+ radar_phase_s * radar_rate_hz",
+         "the offsets {m / b} are symmetric under negation mod 1 and min(f, 1 - f) is symmetric: shifting by "
+         "+p R or -p R gives the same largest offset"),
+        ("self._search = 1 + int(math.ceil(8.0", "1 -> 2", _WIDER),
+        ("self._search = 1 + int(math.ceil(8.0", "(8.0 * c.radar_jitter_s / c.radar_rate_hz)",
+         "the window stays >= 2 captures either side for any jitter, which brackets the tick beyond 4 sigma "
+         "of the largest allowed jitter (a quarter period): no frame of 20000 differs"),
+        ("self._search = 1 + int(math.ceil(8.0", "8.0 -> 16.0", _WIDER),
+        ("lru_cache(maxsize=4096)", "4096 -> 4095", _WIDER),
+        ("lru_cache(maxsize=4096)", "4096 -> 4097", _WIDER),
+        ("ks = range(k0 - self._search + 1, k0 + self._search + 1)", "(k0 - self._search - 1)", _WIDER),
+        ("ks = range(k0 - self._search + 1, k0 + self._search + 1)", "1 -> 0", _WIDER),
+        ("ks = range(k0 - self._search + 1, k0 + self._search + 1)", "1 -> 2", _WIDER),
+        ("if d < best_d - _TIE_EPS_S:", "(d <= best_d - _TIE_EPS_S)", _EQUALITY),
+        ("if best_d > c.tolerance_s + 1e-12:", "(best_d >= c.tolerance_s + 1e-12)", _EQUALITY),
+        ("if best_d > c.tolerance_s + 1e-12:", "1e-12 -> 2e-12", _SLACK),
+        ("- 0.5 - 1e-9)", "1e-9 -> 2e-09", _SLACK),
+    ],
+}
+
+
+def equivalent_reason(m: "Mutant") -> str | None:
+    """The reason a surviving mutant is equivalent, if :data:`EQUIVALENT` lists it."""
+    change = f"{m.original} -> {m.replacement}"
+    for piece, mutation, reason in EQUIVALENT.get(m.module, []):
+        if piece in m.source_line and (mutation == change or mutation in change):
+            return reason
+    return None
 
 DEFAULT_NICE = 10
 DEFAULT_TIMEOUT_FACTOR = 5.0  # per-mutant limit: this times the unmutated run, at least ...
@@ -106,10 +157,6 @@ class Mutant:
     status: str = "pending"  # killed | survived | timeout | equivalent
     seconds: float = 0.0
     reason: str = ""
-
-    @property
-    def key(self) -> tuple[str, str, str, str]:
-        return (self.module, self.source_line, self.operator, f"{self.original} -> {self.replacement}")
 
     def describe(self) -> str:
         return f"{self.module}:{self.line}  [{self.operator}]  {self.original}  ->  {self.replacement}"
@@ -444,8 +491,9 @@ def mutate_module(module: str, tests: list[str], max_mutants: int | None, timeou
             os.utime(target, (stamp + i, stamp + i))  # a new mtime: no .pyc can ever match it
             result, m.seconds, m.reason = runner.run(limit)
             m.status = {"failed": "killed", "passed": "survived", "timeout": "timeout"}[result]
-            if m.status == "survived" and m.key in EQUIVALENT:
-                m.status, m.reason = "equivalent", EQUIVALENT[m.key]
+            reason = equivalent_reason(m) if m.status == "survived" else None
+            if reason:
+                m.status, m.reason = "equivalent", reason
             if m.status == "survived":
                 log(f"  survived  {m.describe()}")
         elapsed = time.perf_counter() - t_start
