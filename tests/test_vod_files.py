@@ -362,3 +362,175 @@ def test_writers_refuse_bad_values(tmp_path):
     with pytest.raises(ValueError, match="one word"):
         vf.write_labels(tmp_path / "l.txt", k)
     assert not (tmp_path / "a.bin").exists() and not (tmp_path / "l.txt").exists()
+
+
+# ------------------------------------------------------------------ details the formats pin down
+def test_error_names_file_and_problem(tmp_path):
+    with pytest.raises(VodFormatError) as err:
+        vf.read_calib(tmp_path / "none.txt")
+    assert err.value.path == tmp_path / "none.txt" and err.value.problem == "missing file"
+    assert str(err.value) == f"{tmp_path / 'none.txt'}: missing file"
+    with pytest.raises(VodFormatError, match="is a folder, expected a file"):
+        vf.read_labels(tmp_path)
+
+
+def test_written_files_are_readable_by_everyone(tmp_path):
+    # datasets are shared: 0644 whatever the umask-free temporary file was created with
+    vf.write_labels(tmp_path / "l.txt", vf.KittiLabels.empty())
+    vf.write_bin(tmp_path / "r.bin", np.zeros((2, vf.RADAR_WIDTH), np.float32))
+    for p in (tmp_path / "l.txt", tmp_path / "r.bin"):
+        assert p.stat().st_mode & 0o777 == 0o644
+
+
+def test_lidar_rows_are_four_floats(tmp_path):
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    (tmp_path / "l.bin").write_bytes(a.astype("<f4").tobytes())
+    np.testing.assert_array_equal(vf.read_bin(tmp_path / "l.bin", vf.LIDAR_WIDTH), a)
+    assert (vf.RADAR_WIDTH, vf.LIDAR_WIDTH) == (7, 4)
+    # time column: scan indices 0, -1, -2 ... are whole numbers <= 0; 0.5 or +1 are not
+    for bad in (0.5, 1.0):
+        r = np.zeros((2, 7), "<f4")
+        r[1, 6] = bad
+        (tmp_path / "r.bin").write_bytes(r.tobytes())
+        with pytest.raises(VodFormatError, match="time column"):
+            vf.read_bin(tmp_path / "r.bin", 7)
+    r[1, 6] = -2.0
+    (tmp_path / "r.bin").write_bytes(r.tobytes())
+    assert vf.read_bin(tmp_path / "r.bin", 7)[1, 6] == -2.0
+
+
+def test_lidar_calib_flavour(tmp_path):
+    # lidar/training/calib: Tr_velo_to_cam as the shortest decimal padded to 18 places, the last
+    # line "Tr_imu_to_velo:" without a final newline; P0..P3 = P2, R0_rect the identity
+    T = VOD_T_CAMERA_LIDAR
+    vf.write_calib(tmp_path / "c.txt", T, [list(r) for r in VOD_P2], flavour="lidar")  # array-likes too
+    text = (tmp_path / "c.txt").read_text()
+    lines = text.split("\n")
+    assert len(lines) == 7 and lines[-1] == "Tr_imu_to_velo:"
+    tr = lines[5].split(" ")[1:]
+    assert len(tr) == 12 and all(len(x.split(".")[1]) == 18 for x in tr)
+    assert [float(x) for x in tr] == T[:3].ravel().tolist()  # VoD's own values fit in 18 places
+    assert lines[4] == "R0_rect: 1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0"
+    assert lines[0][4:] == lines[1][4:] == lines[2][4:] == lines[3][4:]
+    T2, P2 = vf.read_calib(tmp_path / "c.txt")
+    np.testing.assert_array_equal(T2, T)
+    np.testing.assert_array_equal(P2, VOD_P2)
+    vf.write_calib(tmp_path / "r.txt", T, VOD_P2)  # radar flavour: repr, final "Tr_imu_to_velo: \n"
+    assert (tmp_path / "r.txt").read_text().endswith("\nTr_imu_to_velo: \n")
+
+
+@pytest.mark.parametrize("T, P2, match", [
+    (np.eye(3), VOD_P2, r"need T_camera_sensor \(4, 4\) and P2 \(3, 4\)"),
+    (np.eye(4), VOD_P2[:2], r"need T_camera_sensor"),
+    (np.full((4, 4), np.nan), VOD_P2, "NaN or inf calibration"),
+    (np.eye(4), np.full((3, 4), np.inf), "NaN or inf calibration"),
+])
+def test_write_calib_refuses(tmp_path, T, P2, match):
+    with pytest.raises(ValueError, match=match):
+        vf.write_calib(tmp_path / "c.txt", T, P2)
+    with pytest.raises(ValueError, match="flavour"):
+        vf.write_calib(tmp_path / "c.txt", np.eye(4), VOD_P2, flavour="camera")
+    assert not (tmp_path / "c.txt").exists()
+
+
+def test_pose_final_newline_rules(tmp_path):
+    (tmp_path / "p.json").write_text(_POSE + "\n")  # one final newline: the devkit reads it
+    vf.read_pose(tmp_path / "p.json")
+    (tmp_path / "p.json").write_text(_POSE + "\n\n")
+    with pytest.raises(VodFormatError, match="expected 3 non-empty JSON lines"):
+        vf.read_pose(tmp_path / "p.json")
+    with pytest.raises(ValueError, match="odomToCamera must be a finite"):
+        vf.write_pose(tmp_path / "q.json", Poses(np.full((4, 4), np.nan), np.eye(4), np.eye(4)))
+    with pytest.raises(ValueError, match="UTMToCamera must be a finite"):
+        vf.write_pose(tmp_path / "q.json", Poses(np.eye(4), np.eye(4), np.eye(3)))
+
+
+def test_calib_may_end_without_newline_and_tr_imu_may_hold_numbers(tmp_path):
+    (tmp_path / "c.txt").write_text(_CALIB.rstrip("\n").rstrip(" "))
+    T, _ = vf.read_calib(tmp_path / "c.txt")
+    assert T[0, 3] == 0.1 and np.array_equal(T[3], [0, 0, 0, 1])
+    (tmp_path / "c.txt").write_text(_CALIB.replace("Tr_imu_to_velo: \n", "Tr_imu_to_velo: " + " ".join(["0.0"] * 12)))
+    vf.read_calib(tmp_path / "c.txt")
+    (tmp_path / "c.txt").write_text(_CALIB.replace("Tr_imu_to_velo: \n", "Tr_imu_to_velo: 0.0 0.0"))
+    with pytest.raises(VodFormatError, match="2 numbers, expected 0 or 12"):
+        vf.read_calib(tmp_path / "c.txt")
+    # a reflection (det -1) is no rotation even though R R^T = I
+    (tmp_path / "c.txt").write_text(_CALIB.replace("1.0 0.0 0.0 0.3", "-1.0 0.0 0.0 0.3"))
+    with pytest.raises(VodFormatError, match="not a rotation"):
+        vf.read_calib(tmp_path / "c.txt")
+
+
+def test_label_fields_land_where_the_format_says(tmp_path):
+    # class track_id occluded alpha left top right bottom h w l x y z rotation score
+    line = "Cyclist 7 2 -0.25 10.5 20.25 30.0 40.75 1.7 0.6 1.8 -1.0 1.5 12.0 0.3 0.875\n"
+    (tmp_path / "l.txt").write_text(line + line.replace("Cyclist 7", "Car 8"))
+    k = vf.read_labels(tmp_path / "l.txt")
+    assert k.cls.tolist() == ["Cyclist", "Car"] and k.track_id.tolist() == [7, 8] and k.occluded.tolist() == [2, 2]
+    assert k.alpha[0] == -0.25 and k.bbox[0].tolist() == [10.5, 20.25, 30.0, 40.75]
+    assert k.dims[0].tolist() == [1.7, 0.6, 1.8] and k.location[0].tolist() == [-1.0, 1.5, 12.0]
+    assert k.rotation_y[0] == 0.3 and k.score[0] == 0.875
+    vf.write_labels(tmp_path / "m.txt", k)
+    assert (tmp_path / "m.txt").read_text() == (tmp_path / "l.txt").read_text()
+    (tmp_path / "n.txt").write_text(line.replace(" 2 -0.25", " x -0.25"))
+    with pytest.raises(VodFormatError, match="occluded 'x' is not an integer"):
+        vf.read_labels(tmp_path / "n.txt")
+    e = vf.KittiLabels.empty()
+    assert (e.bbox.shape, e.dims.shape, e.location.shape, e.alpha.shape, e.score.shape) == \
+        ((0, 4), (0, 3), (0, 3), (0,), (0,))
+
+
+def test_box_corners_are_the_kitti_box():
+    # bottom ring 0-3 at the location's y, top ring 4-7 one height up (camera y points down), each
+    # ring an l x w rectangle in cyclic order, vertical edges i -> i + 4, length along (cos ry, 0, -sin ry)
+    rng = np.random.default_rng(6)
+    k = vf.KittiLabels.empty()
+    n = 10
+    k.location = np.column_stack([rng.uniform(-5, 5, n), rng.uniform(1, 2, n), rng.uniform(5, 30, n)])
+    k.dims = np.column_stack([rng.uniform(1, 2, n), rng.uniform(0.5, 2, n), rng.uniform(2.5, 5, n)])
+    k.rotation_y = rng.uniform(-3, 3, n)
+    c = vf.kitti_box_corners(k)
+    assert c.shape == (n, 8, 3)
+    h, w, l = k.dims.T
+    np.testing.assert_allclose(c[:, :4, 1], np.repeat(k.location[:, 1:2], 4, 1), atol=1e-12)
+    np.testing.assert_allclose(c[:, 4:, 1], np.repeat((k.location[:, 1] - h)[:, None], 4, 1), atol=1e-12)
+    np.testing.assert_allclose(c[:, 4:, [0, 2]], c[:, :4, [0, 2]], atol=1e-12)
+    np.testing.assert_allclose(c.mean(1)[:, [0, 2]], k.location[:, [0, 2]], atol=1e-12)
+    side = np.linalg.norm(np.roll(c[:, :4], -1, 1) - c[:, :4], axis=2)
+    np.testing.assert_allclose(side, np.column_stack([w, l, w, l]), atol=1e-12)  # 0-1 across, 1-2 along
+    along = c[:, 0] - c[:, 3]  # corner 0 is ahead of corner 3 by the length
+    heading = np.column_stack([np.cos(k.rotation_y), np.zeros(n), -np.sin(k.rotation_y)])
+    np.testing.assert_allclose(along, heading * l[:, None], atol=1e-12)
+
+
+def _projected_box_by_sampling(corners, P2, W=1936, H=1216):
+    """The 2D box of the part of a 3D box in front of z = 1 mm: the box's edges sampled densely,
+    the points in front projected, min / max clipped to the image (an independent reference)."""
+    edges = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+    t = np.linspace(0, 1, 20001)[:, None]
+    pts = np.concatenate([corners[a] + t * (corners[b] - corners[a]) for a, b in edges])
+    pts = pts[pts[:, 2] >= vf.NEAR_PLANE]
+    if len(pts) == 0:
+        return np.zeros(4)
+    uvw = pts @ P2[:, :3].T + P2[:, 3]
+    u, v = uvw[:, 0] / uvw[:, 2], uvw[:, 1] / uvw[:, 2]
+    if u.max() <= 0 or u.min() >= W - 1 or v.max() <= 0 or v.min() >= H - 1:
+        return np.zeros(4)
+    return np.clip([u.min(), v.min(), u.max(), v.max()], 0, [W - 1, H - 1, W - 1, H - 1])
+
+
+def test_projection_against_sampled_edges():
+    # boxes around the camera: in front, beside, straddling the camera plane, behind, above
+    rng = np.random.default_rng(8)
+    k = vf.KittiLabels.empty()
+    n = 60
+    k.location = np.column_stack([rng.uniform(-12, 12, n), rng.uniform(-1, 3, n), rng.uniform(-6, 25, n)])
+    k.dims = np.column_stack([rng.uniform(1, 2, n), rng.uniform(0.5, 2, n), rng.uniform(2, 5, n)])
+    k.rotation_y = rng.uniform(-3, 3, n)
+    corners = vf.kitti_box_corners(k)
+    got = vf.project_boxes(corners, VOD_P2)
+    ref = np.array([_projected_box_by_sampling(c, VOD_P2) for c in corners])
+    straddling = (corners[..., 2].min(1) < 0) & (corners[..., 2].max(1) > 0)
+    assert straddling.sum() >= 5 and (ref == 0).all(1).sum() >= 5 and ((ref > 0).all(1)).sum() >= 10
+    # sampling reaches every extreme point to ~1e-4 of an edge (a fraction of a pixel here);
+    # where a cut point projects off the image both are clipped to the border exactly
+    np.testing.assert_allclose(got, ref, atol=0.5)
