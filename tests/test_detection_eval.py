@@ -418,3 +418,14 @@ def test_table_keeps_every_digit_with_many_gt():
     table = format_table(res).splitlines()
     r40 = next(line for line in table if line.startswith("entire") and " R40 " in line)
     assert r40.split()[3:5] == ["100.00", "(1025)"]
+
+
+def test_a_detection_of_another_class_takes_nothing():
+    # each Car GT has its exact Car detection (score 0.5) and, on the same spot, a Pedestrian
+    # detection scored higher (0.9). For Car the pedestrian box is another class: it must neither
+    # take the GT (the devkit's first pass lets only this class's detections compete) nor count.
+    gt = [boxes("Car", car_at(i)) for i in range(41)]
+    dt = [cat(boxes("Pedestrian", car_at(i), score=0.9), boxes("Car", car_at(i), score=0.5)) for i in range(41)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert ap(res) == pytest.approx((100.0, 100.0))
+    assert ap(res, cls="Pedestrian") == (0.0, 0.0)  # no pedestrian GT: AP 0, not a crash

@@ -64,6 +64,18 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULE_TESTS = {
     "radsim/sensors/timing.py": ["tests/test_timing.py"],
     "radsim/datasets/vod_files.py": ["tests/test_vod_files.py", "tests/test_vod_loader.py"],
+    "accumulate/detection/evaluate.py": [
+        ("_FRAMES_PER_CHUNK = 64", "64 -> 63", "frames are independent: the chunk only groups them for vectorising"),
+        ("_FRAMES_PER_CHUNK = 64", "64 -> 65", "as 64 -> 63"),
+        ("if len(gt) else np.zeros(0, str)", "0 -> 1",
+         "with no boxes a 1-element name array broadcasts against the 0-element height and area masks: "
+         "the flags are still empty"),
+        ("if len(dt) else np.zeros(0, str)", "0 -> 1", "as for the GT names"),
+        ("valid = np.where(gname == name, 1, np.where(gname == NEIGHBOUR.get", "1 -> 2",
+         "the -1 of another class becomes -2, which the next line maps to -1 all the same"),
+        ("ign_gt = np.where((valid == 1) & ~ignore, 0, np.where(", "1 -> 2",
+         "an ignored GT is only ever tested as != -1 and != 0: marking it 2 instead of 1 reads the same"),
+    ],
     "radsim/datasets/truth_io.py": ["tests/test_truth_io.py"],
     "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
