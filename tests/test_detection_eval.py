@@ -429,3 +429,55 @@ def test_a_detection_of_another_class_takes_nothing():
     res = evaluate(gt, dt, areas=("entire",))
     assert ap(res) == pytest.approx((100.0, 100.0))
     assert ap(res, cls="Pedestrian") == (0.0, 0.0)  # no pedestrian GT: AP 0, not a crash
+
+
+def test_thresholds_at_an_exact_float_tie():
+    # 52 TP of 52 GT: at TP 5 the recall 6/52 lies exactly (in float64) as far below the next
+    # sample point as 7/52 above it. The devkit skips a TP only when the next is strictly nearer
+    # ("<"), so TP 5 is a threshold.
+    scores = np.linspace(1.0, 0.1, 52)
+    assert scores[5] in get_thresholds(scores, 52)
+
+
+def test_padding_of_frames_with_fewer_gt_counts_nothing():
+    # even frames hold two identical GT cars and one exact detection, odd frames one of each: the
+    # odd frames are padded to two GT slots in the vectorised passes. 60 GT, 40 found: recall 40/60.
+    gt = [cat(boxes("Car", car_at(i)), boxes("Car", car_at(i))) if i % 2 == 0 else boxes("Car", car_at(i))
+          for i in range(40)]
+    dt = [boxes("Car", car_at(i), score=1 - i / 100) for i in range(40)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == 60
+    _, recall = _curve(res)
+    assert recall[0] == pytest.approx(40 / 60, abs=1e-15)
+
+
+def test_first_pass_lets_an_ignored_detection_take_the_gt():
+    # The devkit's first pass gives each GT its highest-scoring overlapping detection, ignored ones
+    # (under 40 px) included, and records a threshold only for a counted one. Here every GT has an
+    # ignored exact box at 0.9 and a counted exact box at 0.5: no threshold at all, AP 0 (although the
+    # second pass would count each GT as found by the counted box).
+    gt = [boxes("Car", car_at(i)) for i in range(41)]
+    dt = [cat(boxes("Car", car_at(i), score=0.9, height_px=30.0), boxes("Car", car_at(i), score=0.5))
+          for i in range(41)]
+    assert ap(evaluate(gt, dt, areas=("entire",))) == (0.0, 0.0)
+
+
+def test_first_pass_needs_iou_above_the_threshold_too():
+    # each pedestrian GT has an exact detection (0.5) and one at IoU exactly 0.25 scored higher (0.9).
+    # Only the exact one is a match (IoU > 0.25): thresholds at 0.5, where the 0.9 box is an
+    # unmatched false positive: precision 1/2, AP 50.
+    dims = (2.0, 2.0, 5.0)
+    gt = [boxes("Pedestrian", car_at(i), dims=dims) for i in range(41)]
+    dt = [cat(boxes("Pedestrian", np.add(car_at(i), [3.0, 0, 0]), dims=dims, score=0.9),
+              boxes("Pedestrian", car_at(i), dims=dims, score=0.5)) for i in range(41)]
+    assert ap(evaluate(gt, dt, dt_heading_offset=0.0, areas=("entire",)), cls="Pedestrian") == pytest.approx((50, 50))
+
+
+def test_gt_in_file_order_an_ignored_van_first():
+    # A Van GT and a Car GT on the same spot, in that file order, and one exact Car detection: the
+    # Van (ignored GT for Car) comes first and takes the detection in both passes; the Car is missed.
+    gt = [cat(boxes("Van", car_at(i)), boxes("Car", car_at(i))) for i in range(41)]
+    dt = [boxes("Car", car_at(i), score=0.5) for i in range(41)]
+    res = evaluate(gt, dt, areas=("entire",))
+    assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == 41
+    assert ap(res) == (0.0, 0.0)

@@ -75,6 +75,22 @@ MODULE_TESTS = {
          "the -1 of another class becomes -2, which the next line maps to -1 all the same"),
         ("ign_gt = np.where((valid == 1) & ~ignore, 0, np.where(", "1 -> 2",
          "an ignored GT is only ever tested as != -1 and != 0: marking it 2 instead of 1 reads the same"),
+        ("r_recall = (i + 2) / num_gt if i < n - 1 else l_recall", "i < n - 1 -> (i <= n - 1)",
+         "changes r_recall of the last TP only, which the next line never reads (the last TP is always taken)"),
+        ("r_recall = (i + 2) / num_gt if i < n - 1 else l_recall", "n - 1 -> (n + 1)", "as i < n - 1 -> i <= n - 1"),
+        ("r_recall = (i + 2) / num_gt if i < n - 1 else l_recall", "1 -> 0", "as i < n - 1 -> i <= n - 1"),
+        ("ig = np.full((F, G), -1, np.int64)", "-1 -> (1)", _PADDING),
+        ("ig = np.full((F, G), -1, np.int64)", "1 -> 2", _PADDING),
+        ("idt = np.full((F, D), -1, np.int64)", "-1 -> (1)", _PADDING),
+        ("idt = np.full((F, D), -1, np.int64)", "1 -> 0", _PADDING),
+        ("idt = np.full((F, D), -1, np.int64)", "1 -> 2", _PADDING),
+        ("sc = np.full((F, D), -np.inf)", "-np.inf -> (np.inf)", _PADDING),
+        ("if D == 0 or G == 0:", "0 -> (-1)",
+         "with no GT slot the loop below runs zero times and returns no TP score all the same"),
+        ("cand = (idt != -1) & ~assigned & (ov[:, :, g] > min_overlap) & (gi != -1)[:, None]", "1 -> 2",
+         "admits the padding slots (-1), whose overlap is 0 and never above a threshold"),
+        ("return np.concatenate(tp_scores) if tp_scores else np.zeros(0)", "0 -> ",
+         "unreachable: with no GT slot the function returned above, so tp_scores is never empty here"),
     ],
     "radsim/datasets/truth_io.py": ["tests/test_truth_io.py"],
     "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
@@ -89,6 +105,8 @@ _SLACK = ("the margin only absorbs float rounding (~1e-16 relative); doubling it
           "multiplying by a factor near 1) moves the decision by ~1e-12 of the quantity, far under any "
           "tolerance the docs state")
 _WIDER = "a wider search (or cache) than needed: the same result, found with more work"
+_PADDING = ("padding slots of the vectorised passes have overlap 0 and score -inf: with this one marker "
+            "changed the other two still keep them out of every match and count")
 
 #: Mutants that cannot change behaviour, with the reason, per module: (a piece of the mutated source
 #: line, "original -> mutated", reason). Survivors matching an entry are reported as equivalent and
