@@ -481,3 +481,19 @@ def test_gt_in_file_order_an_ignored_van_first():
     res = evaluate(gt, dt, areas=("entire",))
     assert res["areas"]["entire"]["3d"]["Car"]["num_gt"] == 41
     assert ap(res) == (0.0, 0.0)
+
+
+def test_second_pass_needs_iou_above_the_threshold():
+    # 41 pedestrians found exactly (0.5) give the thresholds; 41 more each have only a box at IoU
+    # exactly 0.25 (0.9). That box is no match in either pass: the AP equals that of the same case
+    # with those boxes moved far away (plain false positives).
+    dims = (2.0, 2.0, 5.0)
+    far = [0.0, 1.5, 40.0]
+    gt = [boxes("Pedestrian", car_at(i), dims=dims) for i in range(41)] + \
+        [boxes("Pedestrian", far, dims=dims) for _ in range(41)]
+    found = [boxes("Pedestrian", car_at(i), dims=dims, score=0.5) for i in range(41)]
+    at_threshold = found + [boxes("Pedestrian", np.add(far, [3.0, 0, 0]), dims=dims, score=0.9) for _ in range(41)]
+    away = found + [boxes("Pedestrian", np.add(far, [30.0, 0, 0]), dims=dims, score=0.9) for _ in range(41)]
+    a = ap(evaluate(gt, at_threshold, dt_heading_offset=0.0, areas=("entire",)), cls="Pedestrian")
+    b = ap(evaluate(gt, away, dt_heading_offset=0.0, areas=("entire",)), cls="Pedestrian")
+    assert a == b and 0 < a[0] < 100
