@@ -400,6 +400,7 @@ def test_json_result_and_table():
     assert set(table[2]) == {"-"} and len(table[2]) == len(table[1])
     rows = {tuple(line.split()[:3]): line for line in table[3:-1]}
     assert len(rows) == 2 * 2 * 2  # areas x metrics x (R11, R40)
+    assert all(len(line) == len(table[1]) for line in rows.values())  # columns under their heads
     # perfect on 40 cars: R11 90.91, R40 97.50; no pedestrians or cyclists: 0.00 with 0 counted
     assert rows[("corridor", "3d", "R40")].split()[3:] == ["97.50", "(40)", "0.00", "(", "0)", "0.00", "(", "0)", "32.50"]
     assert rows[("entire", "bev", "R11")].split()[3:5] == ["90.91", "(40)"]
