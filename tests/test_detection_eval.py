@@ -498,3 +498,15 @@ def test_second_pass_needs_iou_above_the_threshold():
     a = ap(evaluate(gt, at_threshold, dt_heading_offset=0.0, areas=("entire",)), cls="Pedestrian")
     b = ap(evaluate(gt, away, dt_heading_offset=0.0, areas=("entire",)), cls="Pedestrian")
     assert a == b and 0 < a[0] < 100
+
+
+def test_a_detection_outside_the_area_absorbs_its_gt():
+    # corridor |x| <= 4 m: GT B at x = 3.9 m (inside) is detected by a box at x = 4.1 m (outside: an
+    # ignored detection, IoU 3.7 / 4.1). Like any ignored detection it absorbs the GT (neither found
+    # nor missed): with GT A found exactly in each frame, recall is 41 / 41, not 41 / 82.
+    gt = [cat(boxes("Car", [0.0, 1.5, 10.0]), boxes("Car", [3.9, 1.5, 18.0])) for _ in range(41)]
+    dt = [cat(boxes("Car", [0.0, 1.5, 10.0], score=0.5), boxes("Car", [4.1, 1.5, 18.0], score=0.6)) for _ in range(41)]
+    res = evaluate(gt, dt, areas=("corridor",))
+    assert res["areas"]["corridor"]["3d"]["Car"]["num_gt"] == 82
+    _, recall = _curve(res, area="corridor")
+    assert recall[0] == pytest.approx(1.0, abs=1e-15)
