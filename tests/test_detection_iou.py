@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from accumulate.detection.iou import bev_corners, bev_iou, camera_iou, iou3d, nearest_bev_iou, paired_intersection_area
+from accumulate.detection.iou import (bev_corners, bev_intersection_area, bev_iou, camera_iou, iou3d,
+                                      nearest_bev_iou, paired_intersection_area)
 from accumulate.detection.nms import multiclass_nms, rotated_nms
 
 
@@ -155,6 +156,10 @@ def test_small_boxes_are_not_skipped_by_the_quick_rejection():
     for d in (0.1, -0.1):
         got = bev_iou([[0.0, 0.0, 0.3, 0.3, 0.0]], [[d, d, 0.3, 0.3, 0.0]])[0, 0]
         assert got == pytest.approx(2 / 7, abs=1e-12)
+    # 0.25 m apart in x and y the centres are 0.354 m apart, the circles' radii sum to 0.424 m:
+    # overlap 0.05 x 0.05, IoU 0.0025 / 0.1775
+    got = bev_intersection_area([[0.0, 0.0, 0.3, 0.3, 0.0]], [[0.25, 0.25, 0.3, 0.3, 0.0], [0.45, 0.0, 0.3, 0.3, 0.0]])
+    np.testing.assert_allclose(got, [[0.0025, 0.0]], atol=1e-12)
     assert paired_intersection_area([[0, 0, 0.3, 0.3, 0], [0, 0, 2, 2, 0], [0, 0, 2, 2, 0]],
                                     [[0.1, 0.1, 0.3, 0.3, 0], [1, 1, 2, 2, 0], [3, 0, 2, 2, 0]]) == \
         pytest.approx([0.04, 1.0, 0.0], abs=1e-12)
