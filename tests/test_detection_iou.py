@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from accumulate.detection.iou import (bev_corners, bev_intersection_area, bev_iou, camera_iou, iou3d,
+from accumulate.detection.iou import (bev_corners, bev_intersection_area, bev_iou, camera_iou, camera_to_bev, iou3d,
                                       nearest_bev_iou, paired_intersection_area)
 from accumulate.detection.nms import multiclass_nms, rotated_nms
 
@@ -241,3 +241,13 @@ def test_nearest_bev_iou_of_offset_rectangles():
     assert nearest_bev_iou([[0, 0, 0, 0, 0]], [[0, 0, 0, 0, 0]])[0, 0] == 0.0
     got = nearest_bev_iou([[0, 0, 4, 2, 0], [5, 5, 1, 1, 0]], [[1, 0.5, 2, 2, 0], [0, 0, 4, 2, 0], [5, 5.5, 1, 1, 0]])
     np.testing.assert_allclose(got, [[1 / 3, 1, 0], [0, 0, 1 / 3]], atol=1e-12)
+
+
+def test_small_boxes_and_single_camera_boxes():
+    # boxes smaller than 1 m^2 / 1 m^3 are boxes too: identical ones overlap with IoU 1
+    small = [[0.0, 0.0, 0.0, 0.5, 0.4, 0.3, 0.2]]
+    assert iou3d(small, small)[0, 0] == pytest.approx(1.0)
+    assert bev_iou([[0, 0, 0.5, 0.4, 0.2]], [[0, 0, 0.5, 0.4, 0.2]])[0, 0] == pytest.approx(1.0)
+    assert camera_iou([0, 1, 5], [0.3, 0.4, 0.5], 0.1, [0, 1, 5], [0.3, 0.4, 0.5], 0.1)[0, 0] == pytest.approx(1.0)
+    # one KITTI box given flat: [x, z, l, w, -ry]
+    np.testing.assert_allclose(camera_to_bev([1.0, 1.5, 10.0], [1.5, 1.6, 3.9], 0.3), [[1.0, 10.0, 3.9, 1.6, -0.3]])
