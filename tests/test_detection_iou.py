@@ -238,6 +238,9 @@ def test_nearest_bev_iou_of_offset_rectangles():
     # x [-2, 2] y [-1, 1] against x [0, 2] y [-0.5, 1.5]: overlap 2 x 1.5 = 3, union 8 + 4 - 3 = 9
     assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[1, 0.5, 2, 2, 0]])[0, 0] == pytest.approx(1 / 3)
     assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[3, 0.5, 2, 2, 0]])[0, 0] == 0.0  # touching at x = 2
+    # x [-2, 2] y [-1, 1] against x [0.5, 2.5] y [-0.5, 1.5]: 1.5 x 1.5 = 2.25 of 8 + 4 - 2.25
+    assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[1.5, 0.5, 2, 2, 0]])[0, 0] == pytest.approx(2.25 / 9.75)
+    assert nearest_bev_iou([[0, 0, 2, 4, 0]], [[0.5, 1.5, 2, 2, 0]])[0, 0] == pytest.approx(2.25 / 9.75)
     assert nearest_bev_iou([[0, 0, 0, 0, 0]], [[0, 0, 0, 0, 0]])[0, 0] == 0.0
     got = nearest_bev_iou([[0, 0, 4, 2, 0], [5, 5, 1, 1, 0]], [[1, 0.5, 2, 2, 0], [0, 0, 4, 2, 0], [5, 5.5, 1, 1, 0]])
     np.testing.assert_allclose(got, [[1 / 3, 1, 0], [0, 0, 1 / 3]], atol=1e-12)
@@ -251,3 +254,12 @@ def test_small_boxes_and_single_camera_boxes():
     assert camera_iou([0, 1, 5], [0.3, 0.4, 0.5], 0.1, [0, 1, 5], [0.3, 0.4, 0.5], 0.1)[0, 0] == pytest.approx(1.0)
     # one KITTI box given flat: [x, z, l, w, -ry]
     np.testing.assert_allclose(camera_to_bev([1.0, 1.5, 10.0], [1.5, 1.6, 3.9], 0.3), [[1.0, 10.0, 3.9, 1.6, -0.3]])
+
+
+def test_boxes_apart_along_one_axis_only():
+    # overlapping in y but 1 m apart in x (and the other way round): no overlap, whatever the other axis
+    assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[4, 0.5, 2, 2, 0]])[0, 0] == 0.0
+    assert nearest_bev_iou([[0, 0, 4, 2, 0]], [[0.5, 3, 2, 2, 0]])[0, 0] == 0.0
+    assert nearest_bev_iou([[0, 0, 0.5, 0.4, 0]], [[0, 0, 0.5, 0.4, 0]])[0, 0] == pytest.approx(1.0)  # < 1 m^2
+    # zero-size camera boxes: IoU 0, not NaN
+    assert camera_iou([0, 1, 5], [0, 0, 0], 0.0, [0, 1, 5], [0, 0, 0], 0.0)[0, 0] == 0.0

@@ -160,6 +160,8 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("_CHUNK = 200_000", "200_000 -> ", "pairs are independent: the chunk only bounds the memory of one block"),
         ("reshape(-1, ", "1 -> 2", "numpy reads any negative size as 'the rest': reshape(-2, 5) is reshape(-1, 5)"),
         ("reshape(-1)", "1 -> 2", "numpy reads any negative size as 'the rest'"),
+        ("swap = (yaw > np.pi / 4) & (yaw < 3 * np.pi / 4)", "=",
+         "a box at exactly 45 or 135 deg is as near to either axis: " + _EQUALITY),
         ("np.stack([", "-1 -> (1)", "stacking 1-d arrays along axis 1 or -1 is the same"),
         ("return np.all(_cross(edges[:, None], rel) >= -tol[:, None, None], axis=-1)", "> -tol",
          "a corner exactly on the other box's edge is found again as an edge crossing (t, u in [0, 1])"),
