@@ -534,3 +534,37 @@ def test_projection_against_sampled_edges():
     # sampling reaches every extreme point to ~1e-4 of an edge (a fraction of a pixel here);
     # where a cut point projects off the image both are clipped to the border exactly
     np.testing.assert_allclose(got, ref, atol=0.5)
+
+
+def test_bin_writer_casts_and_orders_rows(tmp_path):
+    # float64 or Fortran-ordered input is written as little-endian float32, row-major
+    a = np.asfortranarray(np.random.default_rng(9).normal(size=(5, 4)))
+    vf.write_bin(str(tmp_path / "l.bin"), a)  # a str path as well
+    assert (tmp_path / "l.bin").read_bytes() == np.ascontiguousarray(a, dtype="<f4").tobytes()
+    np.testing.assert_array_equal(vf.read_bin(str(tmp_path / "l.bin"), 4), a.astype(np.float32))
+
+
+def test_label_sizes_must_be_positive_and_finite(tmp_path):
+    (tmp_path / "z.txt").write_text(_LABEL.replace("1.5 1.8 4.0", "0.0 1.8 4.0"))
+    with pytest.raises(VodFormatError, match="must be positive"):
+        vf.read_labels(tmp_path / "z.txt")
+    good = tmp_path / "g.txt"
+    good.write_text(_LABEL)
+    k = vf.read_labels(good)
+    k.location[0, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf label values"):
+        vf.write_labels(tmp_path / "n.txt", k)
+    assert not (tmp_path / "n.txt").exists()
+
+
+def test_labels_round_trip_for_a_rear_facing_radar():
+    # a radar turned 180 deg against the lidar: the lidar heading whose radar-frame projection is
+    # the label's yaw points the other way in the lidar frame; the round trip must still be exact
+    rng = np.random.default_rng(10)
+    L = _random_labels(rng, 30)
+    T_cl = VOD_T_CAMERA_LIDAR
+    T_cr = T_cl @ T_from_xyz_rpy([-1.0, 0.0, -0.5], [0.0, 0.0, np.pi])
+    k = vf.labels_to_kitti(L, T_cr, VOD_P2, T_camera_lidar=T_cl)
+    L2 = vf.kitti_to_labels(k, T_cr, T_cl)
+    np.testing.assert_allclose(vf._wrap(L2.yaw - L.yaw), 0, atol=1e-12)
+    np.testing.assert_allclose(L2.center, L.center, atol=1e-12)
