@@ -557,14 +557,16 @@ def test_label_sizes_must_be_positive_and_finite(tmp_path):
     assert not (tmp_path / "n.txt").exists()
 
 
-def test_labels_round_trip_for_a_rear_facing_radar():
-    # a radar turned 180 deg against the lidar: the lidar heading whose radar-frame projection is
-    # the label's yaw points the other way in the lidar frame; the round trip must still be exact
+def test_labels_round_trip_for_an_upside_down_radar():
+    # a radar mounted upside down (rolled 180 deg against the lidar): seen from the radar the
+    # plane's orientation flips, so the lidar heading built from the radar yaw must be turned around
+    # (the sign rule of _lidar_yaw); the round trip must still be exact
     rng = np.random.default_rng(10)
     L = _random_labels(rng, 30)
     T_cl = VOD_T_CAMERA_LIDAR
-    T_cr = T_cl @ T_from_xyz_rpy([-1.0, 0.0, -0.5], [0.0, 0.0, np.pi])
-    k = vf.labels_to_kitti(L, T_cr, VOD_P2, T_camera_lidar=T_cl)
-    L2 = vf.kitti_to_labels(k, T_cr, T_cl)
-    np.testing.assert_allclose(vf._wrap(L2.yaw - L.yaw), 0, atol=1e-12)
-    np.testing.assert_allclose(L2.center, L.center, atol=1e-12)
+    for rpy in ([np.pi, 0.0, 0.0], [np.pi, 0.05, 2.0], [0.0, 0.0, np.pi]):
+        T_cr = T_cl @ T_from_xyz_rpy([-1.0, 0.0, 0.5], rpy)
+        k = vf.labels_to_kitti(L, T_cr, VOD_P2, T_camera_lidar=T_cl)
+        L2 = vf.kitti_to_labels(k, T_cr, T_cl)
+        np.testing.assert_allclose(vf._wrap(L2.yaw - L.yaw), 0, atol=1e-12)
+        np.testing.assert_allclose(L2.center, L.center, atol=1e-12)
