@@ -191,6 +191,15 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("i, j = np.nonzero(d2 < (ra[:, None] + rb[None, :]) ** 2)", "<= (ra",
          "circles that only touch hold boxes that only touch: area 0 either way"),
     ],
+    "radsim/datasets/vod_files.py": [
+        ("if err > _ORTHO_TOL or np.linalg.det(R) <= 0:", "(np.linalg.det(R) < 0)",
+         "a matrix with |R R^T - I| <= 1e-5 has |det| within 2e-5 of 1: det 0 cannot pass the first test"),
+        ('line = line.rstrip("\\r")', "pass", "float() ignores the trailing \\r of a CRLF line's last field"),
+        ("else np.zeros((0, 13))", "13 -> 12", "an empty table: no row is ever written either way"),
+        ("NEAR_PLANE = 1e-3", "1e-3 -> 0.002",
+         "a point between 1 and 2 mm in front of the camera projects into the image only within 1.3 mm "
+         "of the optical axis (f = 1495 px): no box edge passes there"),
+    ],
     "radsim/datasets/truth_io.py": [
         ("_ZIP_DATE = (1980, 1, 1, 0, 0, 0)", "0 -> 1",
          "the last 0 is the seconds, which a zip stores in 2 s steps: 1 s is written as 0, the same bytes"),
