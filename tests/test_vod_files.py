@@ -570,3 +570,39 @@ def test_labels_round_trip_for_an_upside_down_radar():
         L2 = vf.kitti_to_labels(k, T_cr, T_cl)
         np.testing.assert_allclose(vf._wrap(L2.yaw - L.yaw), 0, atol=1e-12)
         np.testing.assert_allclose(L2.center, L.center, atol=1e-12)
+
+
+def test_labels_to_kitti_fields():
+    # alpha = rotation - atan2(x, z) wrapped (KITTI's observation angle), score 1 and occlusion 0
+    # unless given, the class names and track ids carried over
+    L = _random_labels(np.random.default_rng(11), 12)
+    L = Labels(L.cls, L.track_id, L.center, L.size, L.yaw, None)
+    k = vf.labels_to_kitti(L, VOD_T_CAMERA_RADAR, VOD_P2)
+    np.testing.assert_allclose(k.alpha, vf._wrap(k.rotation_y - np.arctan2(k.location[:, 0], k.location[:, 2])),
+                               atol=1e-15)
+    assert np.all((k.alpha >= -np.pi) & (k.alpha < np.pi))
+    assert k.occluded.tolist() == [0] * 12 and k.score.tolist() == [1.0] * 12
+    assert k.cls.tolist() == L.cls.tolist() and k.track_id.tolist() == L.track_id.tolist()
+    k = vf.labels_to_kitti(L, VOD_T_CAMERA_RADAR, VOD_P2, score=np.linspace(0.1, 0.9, 12))
+    np.testing.assert_array_equal(k.score, np.linspace(0.1, 0.9, 12))
+    e = vf.KittiLabels.empty()
+    assert all(len(getattr(e, f)) == 0 for f in ("cls", "track_id", "occluded", "alpha", "rotation_y", "score"))
+    assert e.cls.dtype.kind == "U" and e.track_id.dtype == np.int64 and e.occluded.dtype == np.int64
+
+
+def test_projection_of_a_thin_box_through_the_camera_plane():
+    # A 10 cm wide, 4 m long box on the optical axis from 3.5 m behind to 0.5 m in front of the
+    # camera: its front corners project within 150 px of the centre column, but the part between
+    # 0.5 m and the cut plane (1 mm) reaches the left and right borders.
+    k = vf.KittiLabels.empty()
+    k.location, k.dims, k.rotation_y = np.array([[0.0, 1.0, -1.5]]), np.array([[1.5, 0.1, 4.0]]), np.array([np.pi / 2])
+    corners = vf.kitti_box_corners(k)
+    assert corners[0, :, 2].min() == pytest.approx(-3.5) and corners[0, :, 2].max() == pytest.approx(0.5)
+    box = vf.project_boxes(corners, VOD_P2)[0]
+    np.testing.assert_allclose(box, _projected_box_by_sampling(corners[0], VOD_P2), atol=0.5)
+    assert box[0] == 0.0 and box[2] == 1935.0
+    # the same box turned about its vertical axis by 30 deg: still through the plane, still exact
+    k.rotation_y = np.array([np.pi / 2 + 0.5])
+    corners = vf.kitti_box_corners(k)
+    np.testing.assert_allclose(vf.project_boxes(corners, VOD_P2)[0], _projected_box_by_sampling(corners[0], VOD_P2),
+                               atol=0.5)
