@@ -196,6 +196,16 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "a matrix with |R R^T - I| <= 1e-5 has |det| within 2e-5 of 1: det 0 cannot pass the first test"),
         ('line = line.rstrip("\\r")', "pass", "float() ignores the trailing \\r of a CRLF line's last field"),
         ("else np.zeros((0, 13))", "13 -> 12", "an empty table: no row is ever written either way"),
+        ("h *= np.where(h_r[:, 0] * c + h_r[:, 1] * s < 0, -1.0, 1.0)", "(h_r[:, 0] / c)",
+         "h_r = a d_r + b z_r by construction (d_r = (c, s, 0)): h_r0 / c + h_r1 s = a (1 + s^2) has the sign "
+         "of a, as h_r0 c + h_r1 s = a does"),
+        ("occluded=occ.copy(), alpha=alpha, bbox=np.zeros((k, 4))", "4 -> 5",
+         "a placeholder, replaced by project_boxes on the next line"),
+        ("box = np.column_stack([np.clip(left, 0, W - 1), np.clip(top, 0, H - 1),", "",
+         "a left past the last column or a top past the last row is a box wholly off the image, which the "
+         "next line zeroes whatever it was clipped to"),
+        ("np.clip(right, 0, W - 1), np.clip(bottom, 0, H - 1)])", "0 -> (-1)",
+         "a right (bottom) edge under 0 is a box wholly off the image, zeroed on the next line"),
         ("NEAR_PLANE = 1e-3", "1e-3 -> 0.002",
          "a point between 1 and 2 mm in front of the camera projects into the image only within 1.3 mm "
          "of the optical axis (f = 1495 px): no box edge passes there"),
