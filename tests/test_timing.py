@@ -56,7 +56,7 @@ def test_capture_intervals_match_exact_pattern(radar_hz, lidar_hz, phase):
 
 
 def test_vod_pattern_one_or_two_periods_repeating_every_ten_frames():
-    clock = Clock(TimingConfig(), 0, 0)
+    clock = Clock(TimingConfig(radar_rate_hz=13.0), 0, 0)  # VoD's ~13 Hz, as exactly 13
     k = np.array([clock.radar_scan(j) for j in range(61)])
     steps = np.diff(k)
     assert set(steps.tolist()) == {1, 2}  # 77 ms or 154 ms between delivered scans
@@ -68,7 +68,7 @@ def test_vod_pattern_one_or_two_periods_repeating_every_ten_frames():
 
 
 def test_jitter_reproducible_by_random_access():
-    cfg = TimingConfig(radar_jitter_s=0.0005)
+    cfg = TimingConfig(radar_rate_hz=13.0, radar_jitter_s=0.0005)
     a = Clock(cfg, seed=7, sequence=3)
     forward = [a.radar_capture_time(j) for j in range(200)]
     b = Clock(cfg, seed=7, sequence=3)
@@ -205,7 +205,7 @@ def test_a_tie_is_one_nanosecond_wide(phase_ns, later_wins):
     # 13 / 10 Hz, frame 5 (t = 0.5 s) lies half-way between captures 6 and 7 (6.5 / 13 s). A phase p
     # moves both: capture 7 is then nearer by -2p. Within 1e-9 s that is still a tie (the earlier,
     # already complete scan); the later one wins only when nearer by more (p = -0.75 ns: 1.5 ns).
-    clock = Clock(TimingConfig(radar_phase_s=phase_ns * 1e-9), 0, 0)
+    clock = Clock(TimingConfig(radar_rate_hz=13.0, radar_phase_s=phase_ns * 1e-9), 0, 0)
     assert clock.radar_scan(5) == (7 if later_wins else 6)
 
 
@@ -213,7 +213,7 @@ def test_scan_search_finds_the_nearest_capture_under_jitter():
     # The nearest jittered capture is found among all captures: compare with a brute-force search
     # over +-6 periods, for the largest jitter allowed (sigma a quarter period; the tolerance is
     # opened wide so that the Gaussian tails do not raise).
-    cfg = TimingConfig(radar_jitter_s=0.25 / 13.0, tolerance_s=0.5)
+    cfg = TimingConfig(radar_rate_hz=13.0, radar_jitter_s=0.25 / 13.0, tolerance_s=0.5)
     clock = Clock(cfg, seed=4, sequence=1)
     for j in range(300):
         t = clock.delivery_time(j)
@@ -276,9 +276,9 @@ def test_rates_below_one_hz_are_valid():
 def test_jitter_limits_are_a_quarter_period_inclusive():
     r, f = 13.0, 10.0
     tol = 0.5 / r + 0.25 / r  # room for the jitter: not the limit under test
-    TimingConfig(radar_jitter_s=0.25 / r, tolerance_s=tol)
+    TimingConfig(radar_rate_hz=r, radar_jitter_s=0.25 / r, tolerance_s=tol)
     with pytest.raises(ConfigError, match="radar_jitter_s"):
-        TimingConfig(radar_jitter_s=0.25 / r * (1 + 1e-9), tolerance_s=tol)
+        TimingConfig(radar_rate_hz=r, radar_jitter_s=0.25 / r * (1 + 1e-9), tolerance_s=tol)
     TimingConfig(lidar_jitter_s=0.25 / f)
     with pytest.raises(ConfigError, match="lidar_jitter_s"):
         TimingConfig(lidar_jitter_s=0.25 / f * (1 + 1e-9))
@@ -286,12 +286,12 @@ def test_jitter_limits_are_a_quarter_period_inclusive():
 
 def test_tolerance_must_reach_the_worst_case_offset_up_to_rounding():
     worst = worst_case_offset(13.0, 10.0)  # 1 / 26 s
-    TimingConfig(tolerance_s=worst)
-    TimingConfig(tolerance_s=worst - 0.5e-12)  # float rounding of the worst case is forgiven
+    TimingConfig(radar_rate_hz=13.0, tolerance_s=worst)
+    TimingConfig(radar_rate_hz=13.0, tolerance_s=worst - 0.5e-12)  # float rounding of the worst case is forgiven
     with pytest.raises(ConfigError, match="tolerance_s"):
-        TimingConfig(tolerance_s=worst - 1e-9)
+        TimingConfig(radar_rate_hz=13.0, tolerance_s=worst - 1e-9)
     # and a tolerance exactly at the worst case admits every frame, the half-way ties included
-    clock = Clock(TimingConfig(tolerance_s=worst), 0, 0)
+    clock = Clock(TimingConfig(radar_rate_hz=13.0, tolerance_s=worst), 0, 0)
     assert [clock.radar_scan(j) for j in range(40)] == [nearest_k(j, Fraction(13), Fraction(10)) for j in range(40)]
 
 
@@ -334,7 +334,7 @@ def _first_normal(seed, key, sigma):
 def test_capture_jitter_streams_for_scan_zero_and_negative_scans():
     sigma = 0.001
     # phase 70 ms > half a period: frame 0 (t = 0) takes scan -1, captured at 70 - 76.9 ms
-    cfg = TimingConfig(radar_phase_s=0.07, radar_jitter_s=sigma)
+    cfg = TimingConfig(radar_rate_hz=13.0, radar_phase_s=0.07, radar_jitter_s=sigma)
     clock = Clock(cfg, seed=9, sequence=2)
     assert clock.radar_scan(0) == -1
     assert clock.capture_time(-1) == 0.07 - 1 / 13.0 + _first_normal(9, (2, 5, 0, 1), sigma)
@@ -368,7 +368,8 @@ def test_odometry_sample_nearest_with_ties_to_the_earlier():
         assert clock.pose_time(j) == pytest.approx(j / 10 + 0.003, abs=1e-12)
     # referenced to the radar capture (frame 1: captured at 1 / 13 = 76.9 ms -> sample 73 ms, 3.9 ms
     # before it, not 83 ms, 6.1 ms after)
-    clock = Clock(TimingConfig(pose_timing="odometry", odometry_phase_s=0.003, odometry_reference="radar"), 0, 0)
+    clock = Clock(TimingConfig(radar_rate_hz=13.0, pose_timing="odometry", odometry_phase_s=0.003,
+                               odometry_reference="radar"), 0, 0)
     assert clock.pose_time(1) == pytest.approx(0.073, abs=1e-12)
     clock = Clock(TimingConfig(pose_timing="odometry", lidar_timestamp_error_s=0.0123, odometry_reference="lidar"), 0, 0)
     assert clock.pose_time(2) == pytest.approx(0.21, abs=1e-12)  # 212.3 ms -> 210 ms
