@@ -1,7 +1,7 @@
 """Mutation testing: do the tests notice when the code is wrong?
 
     python tools/mutation.py --module radsim/sensors/timing.py [--tests tests/test_timing.py]
-        [--max-mutants N] [--timeout S] [--json OUT.json] [--nice 10] [--show-killed]
+        [--max-mutants N] [--timeout S] [--json OUT.json] [--nice 10] [--show-killed] [--list] [--no-fork]
 
 For each module, every *mutant* (one small change of the source: an operator swapped, a constant
 changed, a condition negated, a statement removed ...) is written into a temporary copy of the
