@@ -510,3 +510,14 @@ def test_a_detection_outside_the_area_absorbs_its_gt():
     assert res["areas"]["corridor"]["3d"]["Car"]["num_gt"] == 82
     _, recall = _curve(res, area="corridor")
     assert recall[0] == pytest.approx(1.0, abs=1e-15)
+
+
+def test_table_columns_stay_aligned_at_100():
+    # "100.00 (41)" is one character shorter than "  97.50 (40)": cells are padded to the header's 12
+    from accumulate.detection.evaluate import format_table
+
+    gt = [boxes("Car", car_at(i)) for i in range(41)]
+    dt = [boxes("Car", car_at(i), score=0.5) for i in range(41)]
+    table = format_table(evaluate(gt, dt, areas=("entire",))).splitlines()
+    assert "100.00 (41)" in table[3]
+    assert all(len(line) == len(table[1]) for line in table[3:-1])
