@@ -513,7 +513,7 @@ def test_a_detection_outside_the_area_absorbs_its_gt():
 
 
 def test_table_columns_stay_aligned_at_100():
-    # "100.00 (41)" is one character shorter than "  97.50 (40)": cells are padded to the header's 12
+    # an AP of 100 fills its 7-wide field (" 100.00 (41)"): the cells stay under their 12-wide headers
     from accumulate.detection.evaluate import format_table
 
     gt = [boxes("Car", car_at(i)) for i in range(41)]

@@ -153,6 +153,8 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "dropping other-class boxes up front only saves work: both passes skip the -1 ones themselves"),
         ("G = max((len(x[1]) for x in ch), default=0)", "0 -> ", "unreachable default: a chunk is never empty"),
         ("D = max((len(x[2]) for x in ch), default=0)", "0 -> ", "unreachable default: a chunk is never empty"),
+        ('.rjust(12) for c in classes)', "12 -> 11",
+         "every cell is at least 12 characters (a 7-wide AP, ' (', a 2-wide count, ')'): padding to 11 adds nothing"),
         ("D = max((len(x[2]) for x in ch), default=0)", "2 -> 3",
          "x[3], the scores, has the length of x[2], the detection flags"),
     ],
