@@ -21,7 +21,7 @@ dyn-oracle     exact object motion from the truth (the bound; reads Truth)
 
 Times: :func:`accumulate.timing.scan_time` (the radar capture stamp when the observation
 exposes it, else the delivery time; VoD exposes none, so there every interval is the delivery
-interval, 0.1 s per frame, although the scans are 77 or 154 ms apart).
+interval, 0.1 s per frame, although the scans are 75 or 150 ms apart).
 """
 from __future__ import annotations
 
@@ -111,10 +111,10 @@ class BoxCorrector(Corrector):
     ego-motion estimator (with exact odometry). Without poses, ``T_ref_i_tick`` is the accumulator's
     own ego-motion, and the correction reduces to box-to-box, ``B_ref inv(B_i) p``.
 
-    Labels are boxed at the lidar tick, the radar captures up to 38 ms off it. When the
+    Labels are boxed at the lidar tick, the radar captures up to 25 ms off it. When the
     observations expose the radar's capture stamps (``retime=True``), ``D`` is rescaled from the
     tick interval to the capture interval (constant object twist); otherwise a moving object keeps
-    an error of its speed times (offset_ref - offset_i), up to ~77 ms of motion. Points in boxes
+    an error of its speed times (offset_ref - offset_i), up to ~50 ms of motion. Points in boxes
     whose track id is not labelled in the reference frame are left ego-compensated only.
     """
 

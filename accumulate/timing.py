@@ -3,7 +3,7 @@
 A scan's time is the radar's own capture stamp when the observation exposes it
 (``Observation.radar_timestamp``), else its delivery time (``Observation.timestamp``). VoD exposes
 no capture stamps, so on VoD-like data the scans look 0.1 s apart although the radar captures
-them 77 or 154 ms apart (13 Hz capture, 10 Hz delivery): the timing error every method that
+them 75 or 150 ms apart (13.33 Hz capture, 10 Hz delivery): the timing error every method that
 trusts the delivery clock inherits. Each function takes Observations or Frames.
 """
 from __future__ import annotations

@@ -42,6 +42,7 @@ from radsim.frame import Frame
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # sibling helpers also when loaded by path
 from machine import cpu_model, load_average  # noqa: E402
+from radsim.sensors.timing import TimingConfig, worst_case_offset
 from radsim.simulator import Simulator
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -298,11 +299,22 @@ def _scd_finding(t1, t2, t3, config):
     return text
 
 
+def _rates() -> str:
+    """'13.33/10 Hz' from the default (VoD) timing, so the text follows the configuration."""
+    t = TimingConfig()
+    return f"{t.radar_rate_hz:.4g}/{t.lidar_rate_hz:.4g} Hz"
+
+
+def _worst_offset_ms() -> float:
+    t = TimingConfig()
+    return 1e3 * worst_case_offset(t.radar_rate_hz, t.lidar_rate_hz, t.radar_phase_s)
+
+
 def _timing_finding(t1, t2, t3, config):
     by = {r["method"]: r for r in t1}
     p, e = by["em-p"], by[EXPOSED]
     share = 1 - e["rpe_trans_median_m"] / p["rpe_trans_median_m"]
-    text = (f"**Is em-p's error the 13/10 Hz timing?** {'Mostly' if share > 0.5 else 'Not mainly'}: its median translation error is "
+    text = (f"**Is em-p's error the {_rates()} timing?** {'Mostly' if share > 0.5 else 'Not mainly'}: its median translation error is "
             f"{p['rpe_trans_median_m']:.3f} m per frame with VoD's timing and {e['rpe_trans_median_m']:.3f} m when "
             f"the radar's capture stamps are exposed and the pose motion is rescaled to the capture interval "
             f"({100 * share:.0f} % of it is timing, the rest odometry noise); 5-scan static error "
@@ -315,7 +327,8 @@ def _timing_finding(t1, t2, t3, config):
     if len(st) >= 2:
         text += (f" The static error does not grow with the horizon ({', '.join(f'{v:.2f}' for _, v in st)} m at "
                  f"{'/'.join(str(n) for n, _ in st)} scans): composed tick motions telescope, so a past scan is off "
-                 f"by the ego motion over the difference of two capture offsets (<= ~38 ms each), whatever its age.")
+                 f"by the ego motion over the difference of two capture offsets (<= {_worst_offset_ms():.0f} ms each), "
+                 f"whatever its age.")
     return text
 
 
@@ -393,7 +406,7 @@ def render(config, info, mach, timing, t1, t2, t3) -> str:
         "",
         f"- Scenarios {', '.join(config['scenarios'])}; seeds {config['seeds']} (fixed); {config['frames']} frames "
         f"per sequence at 10 Hz; {len(info)} sequences, {n_frames} frames in all.",
-        f"- Radar preset `{config['radar']}`, VoD timing (radar captured at ~13 Hz, delivered at the 10 Hz lidar "
+        f"- Radar preset `{config['radar']}`, VoD timing (radar captured at {TimingConfig().radar_rate_hz:.4g} Hz, delivered at the 10 Hz lidar "
         f"tick, capture stamps not exposed), default odometry noise; lidar {'on' if config['lidar'] else 'off'}.",
         "- Pose error: per frame, against the exact radar motion between the two captures, pooled over all "
         "frames. sCD: the paper's symmetric Chamfer distance on static, non-ground lidar points of "

@@ -110,7 +110,7 @@ def test_accumulation_on_the_target_scene(radsim_frames):
 
 
 # 4. Any constant twist, any mounting (hypothesis draws valid scenes only): exact again. The drawn
-# scenes reach 15 m/s, 154 ms scan intervals and lever arms of 0.5 m, so the same rounding bound
+# scenes reach 15 m/s, 150 ms scan intervals and lever arms of 0.5 m, so the same rounding bound
 # (~3e-6 m/s) allows up to ~5e-6 m and ~5e-5 deg.
 @settings(max_examples=6, deadline=None)
 @given(strategies.scenes(layouts=["reflectors", "wall"]))

@@ -96,7 +96,7 @@ def _in_box_both(clouds, frames, margin=0.2):
 
 
 def test_dyn_gt_label_time_offset_residual_and_retiming():
-    """VoD timing: labels at the lidar tick, radar up to 38 ms off. Without capture stamps the
+    """VoD timing: labels at the lidar tick, radar up to 25 ms off. Without capture stamps the
     residual is the object's motion over the offset difference, |v| |off_ref - off_i| (constant
     velocity); with stamps exposed, dyn-gt rescales the box motion and is exact again."""
     frames = _frames("straight", 8, level=True)

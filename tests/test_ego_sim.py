@@ -34,7 +34,7 @@ def test_exact_on_straight_with_ideal_sensors(straight_ideal, name, trans_tol):
 
 
 def test_vod_timing_without_stamps_is_what_the_paper_saw(straight_ideal):
-    """Same drive, stamps hidden: 0.1 s assumed while scans are 77/154 ms apart -> up to 0.23 m."""
+    """Same drive, stamps hidden: 0.1 s assumed while scans are 75/150 ms apart -> up to 0.23 m."""
     hidden = [f for f in frames_of("straight", 6, lidar=False, radar="ideal", odometry="none")]
     err = motion_errors("em-vrr", hidden)[0]
     speed = np.linalg.norm(hidden[1].truth.radar_velocity)

@@ -104,7 +104,7 @@ def test_resume_computes_only_missing_or_changed_cells(local, tmp_path, monkeypa
 
 
 def test_a_parameter_axis_changes_what_it_should(tmp_path):
-    """Exposing the radar's capture stamps removes em-p's 13/10 Hz timing error (README: 0.19 m vs
+    """Exposing the radar's capture stamps removes em-p's 13.33/10 Hz timing error (README: 0.19 m vs
     0.02 m per frame on VoD timing); it cannot change the exact oracle (both < 1e-9)."""
     config = CONFIG.replace("seeds = [0, 1]", "seeds = [0]") + '[parameters]\n"timing.expose_radar_timestamp" = [false, true]\n'
     rows = sw.sweep(sw.load_grid(_write(tmp_path, config)), tmp_path / "out", progress=False)

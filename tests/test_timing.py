@@ -59,7 +59,7 @@ def test_13_hz_pattern_one_or_two_periods_repeating_every_ten_frames():
     clock = Clock(TimingConfig(radar_rate_hz=13.0), 0, 0)
     k = np.array([clock.radar_scan(j) for j in range(61)])
     steps = np.diff(k)
-    assert set(steps.tolist()) == {1, 2}  # 77 ms or 154 ms between delivered scans
+    assert set(steps.tolist()) == {1, 2}  # one or two radar periods between delivered scans
     # 13 scans per 10 frames: the step pattern repeats every 10 frames and sums to 13
     assert steps[:10].sum() == 13
     np.testing.assert_array_equal(steps[:50], np.tile(steps[:10], 5))

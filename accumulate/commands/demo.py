@@ -210,7 +210,7 @@ def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed, summary: Summar
         "## Ego-motion, against the exact radar motion between capture times",
         "",
         f"Sorted by median translation error; {summary.ego_sentence()}. Without exposed radar capture times "
-        "every estimator that assumes 0.1 s between scans inherits the 13/10 Hz timing error "
+        "every estimator that assumes 0.1 s between scans inherits the 13.33/10 Hz timing error "
         "(`translation.png`). `no-correction` (identity motion) is the baseline.",
         "",
         _table(ego_sorted, SUMMARY_COLUMNS),

@@ -4,12 +4,12 @@ Translation: arithmetic mean of the window's translations. Rotation: Markley's q
 (``scipy`` ``Rotation.mean``: the eigenvector of the largest eigenvalue of ``sum q q^T``,
 insensitive to quaternion signs). Frames whose base estimate is None are left out of every
 window; a frame whose own base estimate is None stays None (its reason kept), because averaging
-cannot tell which scan interval (77 or 154 ms) that frame spans.
+cannot tell which scan interval (75 or 150 ms) that frame spans.
 
 Timing: the average is taken over the base's motions between delivery ticks (a named base is
 built with ``retime=False``); where capture stamps are exposed the averaged motion is then
 rescaled to this frame's radar interval (``retime=True``). Averaging already-retimed motions
-would mix 77 and 154 ms intervals.
+would mix 75 and 150 ms intervals.
 
 ``centred=True`` (default, as the paper's offline smoothing) uses frames
 ``k - (window-1)//2 ... k + window//2`` and needs :meth:`estimate_sequence`; ``centred=False`` is
