@@ -3,7 +3,7 @@
 ::
 
     radsim fidelity --real PATH/TO/view_of_delft_PUBLIC --out report/
-    radsim fidelity --real ../shared/vod_example --scenario urban intersection --seeds 3 --frames 10 --out r/
+    radsim fidelity --real VOD_EXAMPLE_FRAMES --scenario urban intersection --seeds 3 --frames 10 --out r/
 
 compares the single radar scans of any VoD-layout tree (``DIR/radar/training/velodyne/NNNNN.bin``:
 real VoD, its example frames, or a tree written by ``radsim generate``) with scans simulated by
