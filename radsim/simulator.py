@@ -346,11 +346,9 @@ class Simulator:
 
 
 def _preset_duration(name: str) -> float:
-    """The default ``duration`` of a scenario preset (its function's keyword default)."""
-    fn = PRESETS.get(name)
-    if fn is None:
-        return 0.0  # make_scenario raises the clear error
-    return float(inspect.signature(fn).parameters["duration"].default)
+    """The default ``duration`` of a scenario preset (its spec file's)."""
+    preset = PRESETS.get(name)
+    return 0.0 if preset is None else preset.duration  # (make_scenario raises the clear error)
 
 
 def _single_threaded_blas():

@@ -274,7 +274,7 @@ def test_odometry_chain_gives_exact_ego_motion_with_zero_noise():
     (dict(scenario="urban", odometry="perfect"), "unknown OdometryConfig preset .perfect.; choose from default, none"),
     (dict(scenario="urban", lidar_config={"beams": 32}), "allowed keys"),
     (dict(scenario="urban", raycaster="optix"), "backend"),
-    (dict(scenario="straight", speed_kmh=-3), "v0"),
+    (dict(scenario="straight", speed_kmh=-3), r"ego\.speed_kmh: must be >= 0, got -3"),
 ])
 def test_bad_options_get_clear_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):

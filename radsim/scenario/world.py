@@ -59,6 +59,7 @@ class Scenario:
     actors: list[Actor]
     planes: list[ReflectingPlane] = field(default_factory=list)
     actor_object: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (A,) object index
+    left_out: dict = field(default_factory=dict)  # actors refused by the clearance check, per group of the spec
 
     # --- exact states -----------------------------------------------------------------------
     def ego_state(self, t: float):
