@@ -150,9 +150,15 @@ class RadarEgoMotionEnv(gymnasium.Env):
     ``gymnasium.make("radsim/Urban-v0", frames=50, lidar=False, ...)``; the ids
     ``radsim/Urban-v0``, ``radsim/Straight-v0``, ``radsim/Intersection-v0`` fix ``scenario``.
 
-    * ``scenario``: preset name (``"urban"``, ``"straight"``, ``"intersection"``).
+    * ``scenario``: preset name (``"urban"``, ``"straight"``, ``"intersection"``, ``"campus"``,
+      ``"old_town"``).
+    * ``spec``: a spec file (``"drive.toml"``), a dict of its tables or a :class:`radsim.specs.Spec`:
+      your own scene and sensors (``docs/specs.md``), checked at once with every problem named. Its
+      ``[scenario]`` replaces the id's preset (a spec without one drives the id's preset with the
+      spec's sensors); keywords given here are laid over it.
     * ``frames``: frames per episode (default 50, i.e. 5 s); None = the scenario's full duration.
-    * ``lidar``: simulate and observe the lidar (default False: it is the slow part).
+    * ``lidar``: simulate and observe the lidar (default False: it is the slow part; with a spec,
+      its ``[lidar]`` table's ``enabled`` when it says).
     * ``observation_mode``: ``"padded"`` (default) or ``"sequence"``.
     * ``max_points``: padded radar rows (default: the radar model's report cap, 800 for ``"vod"``).
     * ``max_lidar_points``: padded lidar rows (default: the lidar's beam count, an upper bound).
@@ -167,13 +173,14 @@ class RadarEgoMotionEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario: str = "urban", *, frames: int | None = 50, lidar: bool = False,
+    def __init__(self, scenario: str = "urban", *, spec=None, frames: int | None = 50, lidar: bool | None = None,
                  observation_mode: str = "padded", max_points: int | None = None,
                  max_lidar_points: int | None = None, rotation_weight: float = ROTATION_WEIGHT,
                  render_mode: str | None = None, render_size=None, render_extent=None,
                  **simulator_options):
         from .render import DEFAULT_EXTENT, DEFAULT_SIZE
         from .simulator import Simulator
+        from .specs.spec import Spec, read
 
         if "seed" in simulator_options:
             raise TypeError("RadarEgoMotionEnv takes no seed argument: seed episodes with reset(seed=...), "
@@ -184,6 +191,18 @@ class RadarEgoMotionEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not (np.isfinite(rotation_weight) and rotation_weight >= 0):
             raise ValueError(f"rotation_weight must be a finite number >= 0, got {rotation_weight!r}")
+        self._spec = None
+        if spec is not None:
+            if isinstance(spec, Spec):
+                self._spec = spec
+                lidar = spec.lidar if lidar is None else lidar
+            else:
+                data, folder, name = read(spec)
+                data.setdefault("scenario", {"preset": scenario})  # no [scenario]: the id's preset
+                self._spec = Spec.from_dict(data, folder, name)
+                if lidar is None and isinstance(data.get("lidar"), dict):
+                    lidar = data["lidar"].get("enabled", True)
+            scenario = self._spec.scenario.name
         self.scenario = scenario
         self.frames = frames
         self.lidar = bool(lidar)
@@ -242,7 +261,8 @@ class RadarEgoMotionEnv(gymnasium.Env):
 
     # --- simulator ---------------------------------------------------------------------------
     def _make_simulator(self, sim_seed: int):
-        return self._simulator_cls(self.scenario, seed=int(sim_seed), frames=self.frames, lidar=self.lidar,
+        source = self.scenario if self._spec is None else self._spec
+        return self._simulator_cls(source, seed=int(sim_seed), frames=self.frames, lidar=self.lidar,
                                    **copy.deepcopy(self._options))
 
     @property

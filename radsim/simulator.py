@@ -21,15 +21,15 @@ length of the sequence. One delivered frame (VoD timing):
 """
 from __future__ import annotations
 
-import inspect
 import math
 from dataclasses import asdict, is_dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .frame import Frame, Observation, Truth
 from .geometry import point_velocity
-from .scenario import PRESETS, Scenario, make_scenario
+from .scenario import PRESETS, Scenario, ScenarioSpec
 from .scenario.motion import MotionState
 from .sensing import RadarRays, SceneSensor, radar_returns
 from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
@@ -76,12 +76,14 @@ class SimulatorSpec:
         sim = spec.make()                 # == Simulator("urban", seed=0, sequence=2, ...)
         sim.spec                          # the spec of a simulator, its scenario already built
 
-    ``scenario`` is what ``Simulator`` takes first (a preset name or a ``Scenario``); ``options``
-    its keyword arguments. ``sim.spec`` holds the built ``Scenario`` in place of a preset name, so
-    that making it again (about 35 ms) skips building the scene (0.1-1 s).
+    ``scenario`` is what ``Simulator`` takes first (a preset name, a ``ScenarioSpec``: what a spec
+    file's ``[scenario]`` resolves into, or a built ``Scenario``); ``options`` its keyword
+    arguments (a spec file's other tables resolve into them: ``radsim.specs.Spec.simulator_options``).
+    ``sim.spec`` holds the built ``Scenario`` in place of a preset name, so that making it again
+    (about 35 ms) skips building the scene (0.1-1 s).
     """
 
-    def __init__(self, scenario: "str | Scenario" = "urban", **options):
+    def __init__(self, scenario: "str | ScenarioSpec | Scenario" = "urban", **options):
         self.scenario = scenario
         self.options = options
 
@@ -96,11 +98,11 @@ class SimulatorSpec:
         if not isinstance(other, SimulatorSpec):
             return NotImplemented
         same = (self.scenario is other.scenario or  # a built Scenario is equal only to itself
-                isinstance(self.scenario, str) and self.scenario == other.scenario)
+                not isinstance(self.scenario, Scenario) and self.scenario == other.scenario)
         return same and self.options == other.options
 
     def __repr__(self) -> str:
-        scenario = self.scenario if isinstance(self.scenario, str) else f"<Scenario {self.scenario.name}>"
+        scenario = self.scenario if isinstance(self.scenario, str) else f"<{type(self.scenario).__name__} {self.scenario.name}>"
         args = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
         return f"SimulatorSpec({scenario!r}{', ' if args else ''}{args})"
 
@@ -109,32 +111,63 @@ class Simulator:
     """Frames of one simulated sequence.
 
     Args:
-        scenario: preset name (``"straight"``, ``"urban"``, ``"intersection"``) or a Scenario.
+        scenario: a preset name (``"straight"``, ``"urban"``, ``"intersection"``, ``"campus"``,
+            ``"old_town"``), a spec file (``"drive.toml"``, ``"drive.json"``), a spec dict (its
+            tables: ``{"scenario": {...}, "radar": {...}}``), a ``ScenarioSpec`` or a built
+            ``Scenario``. A spec gives every table; keywords given here replace (a dict: merge
+            into) the spec's (``docs/specs.md``).
         seed: seeds the scenario (placements, actors) and every sensor's noise.
         sequence: index of this sequence in a dataset (splits the random streams).
         frames: number of delivered frames (default: the scenario's duration at 10 Hz). The scene
             does not depend on it: frame ``j`` is the same for any ``frames > j`` (up to the
-            preset's 20 s; asking for more frames lengthens the scenario, which changes it).
-        lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
-        radar: radar preset name (``"vod"``, ``"ideal"``), a dict of ``RadarConfig`` fields
-            (``{"preset": "vod", "az_fov_deg": 30}``), a ``RadarConfig`` or a ``RadarModel``.
+            scenario's duration, 20 s for the presets; asking for more frames lengthens the
+            scenario, which changes it).
+        lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None (default True); a
+            dict is the spec's ``[lidar]`` table (``enabled`` and ``LidarConfig`` fields).
+        radar: radar preset name (``"vod"``, the default, ``"ideal"``), a dict of ``RadarConfig``
+            fields (``{"preset": "vod", "az_fov_deg": 30}``), a ``RadarConfig`` or a ``RadarModel``.
         timing: ``TimingConfig`` or dict of its fields (13.33 Hz capture, 10 Hz delivery by default).
-        odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
+        odometry: ``"default"``, ``"none"`` (exact poses), a dict of fields or an ``OdometryConfig``.
         labels: ``LabelConfig`` or dict (label noise knobs, off by default).
         lidar_config: ``LidarConfig`` or dict (beams, azimuth step, noise).
         radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from; it covers the
             radar's field of view, ``RadarConfig.az_fov_deg`` / ``el_fov_deg``).
         raycaster: ``"embree"`` (default) or ``"pybullet"``.
-        rig: a ``SensorRig`` (VoD extrinsics by default).
-        **scenario_options: passed to the preset (e.g. ``speed_kmh`` for ``straight``).
+        rig: a ``SensorRig`` or a dict: mountings ``{"radar": {"x": 3.6, "yaw_deg": 45}}`` (x, y, z
+            in m, roll_deg, pitch_deg, yaw_deg in the ego frame) and/or ``SensorRig`` fields
+            (VoD's extrinsics by default).
+        **scenario_options: preset options (``duration``, ``actors``, ``pedestrians``, the
+            preset's values such as ``speed_kmh`` for ``straight``, any ``[scenario]`` table).
     """
 
-    def __init__(self, scenario: str | Scenario = "urban", seed: int = 0, sequence: int = 0,
-                 frames: int | None = None, lidar: bool = True, radar="vod", timing=None, odometry="default",
-                 labels=None, lidar_config=None, radar_rays=None, raycaster: str = "embree",
-                 rig: SensorRig | None = None, **scenario_options):
+    def __init__(self, scenario="urban", seed: int = 0, sequence: int = 0,
+                 frames: int | None = None, lidar=None, radar=None, timing=None, odometry=None,
+                 labels=None, lidar_config=None, radar_rays=None, raycaster: str | None = None,
+                 rig=None, **scenario_options):
+        from .specs.spec import Spec, is_spec_path
+
         if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
             raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
+        if isinstance(scenario, Path):
+            scenario = str(scenario)
+        if is_spec_path(scenario) or isinstance(scenario, (dict, Spec)):
+            # a spec: every table from it, the keywords given laid over it
+            given = {k: v for k, v in dict(lidar=lidar, radar=radar, timing=timing, odometry=odometry, labels=labels,
+                                            lidar_config=lidar_config, radar_rays=radar_rays, raycaster=raycaster,
+                                            rig=rig).items() if v is not None}
+            spec = scenario if isinstance(scenario, Spec) else Spec.load(scenario)
+            spec = spec.with_options(**given, **scenario_options)
+            scenario, scenario_options = spec.scenario, {}
+            o = spec.simulator_options()
+            lidar, radar, timing, odometry, labels = o["lidar"], o["radar"], o["timing"], o["odometry"], o["labels"]
+            lidar_config, radar_rays, raycaster, rig = o["lidar_config"], o["radar_rays"], o["raycaster"], o["rig"]
+        if isinstance(lidar, dict):  # a [lidar] table: enabled and LidarConfig fields
+            if lidar_config is not None:
+                raise ValueError("lidar: give the lidar's fields either as lidar={...} or as lidar_config, not both")
+            lidar_config = {k: v for k, v in lidar.items() if k != "enabled"}
+            lidar = lidar.get("enabled", True)
+        lidar = True if lidar is None else lidar
+        raycaster = "embree" if raycaster is None else raycaster
         # the arguments, as given, for self.spec (with the scenario itself once built, so that a
         # worker process making the simulator from the spec does not build the scene again)
         options = dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar, timing=timing,
@@ -142,32 +175,34 @@ class Simulator:
                        raycaster=raycaster, rig=rig)
         self.seed, self.sequence = int(seed), int(sequence)
         _single_threaded_blas()
-        self.timing = _as(TimingConfig, timing, "timing")
+        self.timing = TimingConfig.coerce(timing, "timing")
         self.clock = Clock(self.timing, self.seed, self.sequence)
         if frames is not None and (int(frames) != frames or frames < 1):
             raise ValueError(f"frames must be a positive integer, got {frames!r}")
+        self.scenario_spec = None  # the ScenarioSpec the scene was built from (None: given a Scenario)
         if isinstance(scenario, Scenario):
             if scenario_options:
-                raise ValueError("scenario options only apply to a preset name, not to a Scenario object")
+                raise ValueError("scenario options only apply to a preset name or a spec, not to a Scenario object")
             self.scenario = scenario
         else:
             if frames is not None and "duration" not in scenario_options:
-                # the scene must not depend on how many frames are asked for: keep the preset's
-                # own duration (20 s) and lengthen it only when more frames are wanted
+                # the scene must not depend on how many frames are asked for: keep the scenario's
+                # own duration (20 s for the presets) and lengthen it only when more frames are wanted
                 need = (frames - 1) / self.timing.lidar_rate_hz
-                if need > _preset_duration(scenario):
+                if need > _scenario_duration(scenario):
                     scenario_options["duration"] = need + 0.5
-            self.scenario = make_scenario(scenario, self.seed, self.sequence, **scenario_options)
+            self.scenario_spec = _scenario_spec(scenario, scenario_options)
+            self.scenario = self.scenario_spec.build(self.seed, self.sequence)
         self.spec = SimulatorSpec(self.scenario, **options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
         if self.n_frames > n_max:
             raise ValueError(f"frames={frames} exceeds the scenario's {n_max} frames "
                              f"(duration {self.scenario.duration} s); pass a longer duration")
-        self.rig = rig or SensorRig()
+        self.rig = SensorRig.coerce(rig, "rig")
         self._T_ego_radar, self._T_ego_camera = self.rig.T_ego_radar, self.rig.T_ego_camera  # fixed from here on
         self.lidar_enabled = bool(lidar)
-        self.lidar = LidarModel(_as(LidarConfig, lidar_config, "lidar_config"))
+        self.lidar = LidarModel(LidarConfig.coerce(lidar_config, "lidar_config"))
         self.radar_rays = RadarRays.coerce(radar_rays, "radar_rays")
         self.radar_model = _radar_model(radar)
         rc = self.radar_model.config
@@ -176,10 +211,11 @@ class Simulator:
         self._radar_cast_range = self.radar_rays.max_range_m
         if rc.has_fov_limits:
             self._radar_cast_range = min(self._radar_cast_range, rc.range_max_m)
-        odo = OdometryConfig.preset(odometry) if isinstance(odometry, str) else _as(OdometryConfig, odometry, "odometry")
+        odo = OdometryConfig.coerce(odometry, "odometry")
         self.odometry = Odometry(odo, self.seed, self.sequence, self.n_frames, 1.0 / self.timing.lidar_rate_hz)
-        self.label_config = _as(LabelConfig, labels, "labels")
+        self.label_config = LabelConfig.coerce(labels, "labels")
         self.label_config.validate()
+        self.raycaster = raycaster
         self.sensor = SceneSensor(self.scenario, backend=raycaster)
         self._state_block = None  # index of the block of frames whose states are prefetched
         self._ego_states: dict[float, MotionState] = {}
@@ -192,6 +228,27 @@ class Simulator:
             "rig": {"T_ego_lidar": self.rig.T_ego_lidar, "T_camera_lidar": self.rig.T_camera_lidar,
                     "T_camera_radar": self.rig.T_camera_radar, "P2": self.rig.P2},
         })
+
+    @classmethod
+    def from_spec(cls, spec, seed: int = 0, sequence: int = 0, frames: int | None = None, **options) -> "Simulator":
+        """The simulator of a spec: a TOML or JSON file, a dict of its tables or a
+        :class:`radsim.specs.Spec`; ``options`` (any keyword of :class:`Simulator`) are laid over
+        it. Every problem of the spec is reported at once (:class:`radsim.specs.SpecError`)."""
+        from .specs.spec import Spec
+
+        if not isinstance(spec, Spec):
+            spec = Spec.load(spec)
+        return cls(spec, seed=seed, sequence=sequence, frames=frames, **options)
+
+    def to_spec(self) -> dict:
+        """The resolved spec of this simulator (every table, plain data): ``Simulator.from_spec(
+        sim.to_spec(), seed=sim.seed, sequence=sim.sequence, frames=len(sim))`` gives the same frames."""
+        from .specs.spec import Spec
+
+        if self.scenario_spec is None:
+            raise ValueError("this simulator was made from a Scenario object, which no spec describes")
+        return Spec(self.scenario_spec, self.rig, self.radar_model.config, self.lidar_enabled, self.lidar.config,
+                    self.timing, self.odometry.config, self.label_config, self.radar_rays, self.raycaster).to_dict()
 
     def __len__(self) -> int:
         return self.n_frames
@@ -345,10 +402,23 @@ class Simulator:
         return points, self.scenario.instance_of_object[hits.object_index[valid]]
 
 
-def _preset_duration(name: str) -> float:
-    """The default ``duration`` of a scenario preset (its spec file's)."""
-    preset = PRESETS.get(name)
-    return 0.0 if preset is None else preset.duration  # (make_scenario raises the clear error)
+def _scenario_duration(scenario) -> float:
+    """The default ``duration`` of a scenario preset or spec (0 for an unknown name: building it
+    raises the clear error)."""
+    if isinstance(scenario, ScenarioSpec):
+        return scenario.duration
+    preset = PRESETS.get(scenario) if isinstance(scenario, str) else None
+    return 0.0 if preset is None else preset.duration
+
+
+def _scenario_spec(scenario, options: dict) -> ScenarioSpec:
+    """A preset name or a ScenarioSpec, with preset options, as a ScenarioSpec."""
+    if isinstance(scenario, ScenarioSpec):
+        return scenario.replace(**options) if options else scenario
+    if isinstance(scenario, str):
+        return ScenarioSpec.preset(scenario, **options)
+    raise ValueError(f"scenario must be a preset name ({', '.join(PRESETS)}), a spec file (.toml, .json), a spec "
+                     f"dict, a ScenarioSpec or a Scenario, got {type(scenario).__name__}")
 
 
 def _single_threaded_blas():
@@ -368,19 +438,6 @@ def _single_threaded_blas():
 
 
 _BLAS_LIMITED = False
-
-
-def _as(cls, value, name):
-    if value is None:
-        return cls()
-    if isinstance(value, cls):
-        return value
-    if isinstance(value, dict):
-        try:
-            return cls(**value)
-        except TypeError as err:
-            raise ValueError(f"{name}: {err}; allowed keys: {', '.join(cls.__dataclass_fields__)}") from None
-    raise ValueError(f"{name} must be a {cls.__name__} or a dict of its fields, got {type(value).__name__}")
 
 
 def _radar_model(radar):

@@ -272,7 +272,7 @@ def test_odometry_chain_gives_exact_ego_motion_with_zero_noise():
     (dict(scenario="urban", frames=500, duration=10.0), "exceeds"),
     (dict(scenario="urban", radar="fancy"), "fancy"),
     (dict(scenario="urban", odometry="perfect"), "unknown OdometryConfig preset .perfect.; choose from default, none"),
-    (dict(scenario="urban", lidar_config={"beams": 32}), "allowed keys"),
+    (dict(scenario="urban", lidar_config={"beams": 32}), r"^lidar_config\.beams: unknown key; allowed: elevations_deg"),
     (dict(scenario="urban", raycaster="optix"), "backend"),
     (dict(scenario="straight", speed_kmh=-3), r"ego\.speed_kmh: must be >= 0, got -3"),
 ])

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, plain
-from ..geometry import T_from_xyz_rpy, make_T
+from ..geometry import T_from_xyz_rpy
 from ..sensors.returns import Material
 from ..specs.errors import SpecError
 from . import meshes as M
@@ -327,6 +327,15 @@ def allowed_ok(allowed: str, value) -> bool:
     raise ValueError(f"unknown range text {allowed!r}")  # a bug in the tables above
 
 
+def must(allowed: str) -> str:
+    """The problem text of a value outside ``allowed``: ``must be >= 0``, ``must be in [0, 1]``."""
+    if allowed[:1] in "[(":
+        return f"must be in {allowed}"
+    if "|" in allowed:
+        return f"must be one of {allowed.replace(' | ', ', ')}"
+    return f"must be {allowed}"
+
+
 def _join(path: str, key) -> str:
     return f"{path}.{key}" if path else str(key)
 
@@ -498,7 +507,7 @@ class _Checker:
                 if kind == "integer" and not float(value).is_integer():
                     self.fail(path, f"must be a whole number, got {value!r}")
                 elif key.allowed and not allowed_ok(key.allowed, value):
-                    self.fail(path, f"must be {key.allowed}, got {value!r}")
+                    self.fail(path, f"{must(key.allowed)}, got {value!r}")
         elif kind == "road":
             if not isinstance(value, str):
                 self.fail(path, f"must be a road's name ({', '.join(sorted(self.roads))}) or an expression, got "
@@ -512,7 +521,7 @@ class _Checker:
             if not isinstance(value, str):
                 self.fail(path, f"must be a string, got {type(value).__name__} {value!r}")
             elif key.allowed and not allowed_ok(key.allowed, value):
-                self.fail(path, f"must be one of {key.allowed.replace(' | ', ', ')}, got {value!r}")
+                self.fail(path, f"{must(key.allowed)}, got {value!r}")
         elif kind == "point":
             if not (isinstance(value, list) and len(value) == 2):
                 self.fail(path, f"must be [x, y], got {value!r}")
@@ -863,7 +872,7 @@ class _Build:
             if key.integer and not float(v).is_integer():
                 raise ConfigError(path, f"must be a whole number, got {v!r}")
             if key.allowed and not allowed_ok(key.allowed, v):
-                raise ConfigError(path, f"must be {key.allowed}, got {v!r}")
+                raise ConfigError(path, f"{must(key.allowed)}, got {v!r}")
             return int(v) if key.integer else float(v)
         return v
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from .builder import PRESET_NAMES, ScenarioSpec, preset_duration
-from .streets import StreetLayout, Streetscape, build_street, scenario_rng, streetscape_rng  # noqa: F401
+from .streets import StreetLayout, Streetscape  # noqa: F401 (where they always were)
 from .world import Scenario
 
 

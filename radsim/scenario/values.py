@@ -161,8 +161,7 @@ def evaluate_expression(text: str, ctx: Context, key: str):
                 return ctx.names[node.id]
             if node.id in CONSTANTS:
                 return CONSTANTS[node.id]
-            known = sorted(set(ctx.names) | set(CONSTANTS))
-            raise ConfigError(key, f"unknown name {node.id!r} in {text!r}; known here: {', '.join(known)}")
+            raise ConfigError(key, unknown_name(node.id, text, set(ctx.names) | set(CONSTANTS)))
         if isinstance(node, ast.UnaryOp):
             v = ev(node.operand)
             return -v if isinstance(node.op, ast.USub) else (+v if isinstance(node.op, ast.UAdd) else not v)
@@ -242,8 +241,7 @@ def check(value, key: str, names: set[str] | None = None, kinds=(int, float)) ->
         try:
             unknown = names_in(value, key) - set(CONSTANTS) - (names if names is not None else set())
             if names is not None and unknown:
-                errors.append(ConfigError(key, f"unknown name {sorted(unknown)[0]!r} in {value!r}; known here: "
-                                               f"{', '.join(sorted(names | set(CONSTANTS)))}"))
+                errors.append(ConfigError(key, unknown_name(sorted(unknown)[0], value, names | set(CONSTANTS))))
         except ConfigError as e:
             errors.append(e)
     elif is_range(value) or is_choice(value):
@@ -262,6 +260,16 @@ def check(value, key: str, names: set[str] | None = None, kinds=(int, float)) ->
         errors.append(ConfigError(key, f"must be a number, a range [low, high], {{choice = [...]}} or an "
                                        f"expression, got {type(value).__name__} {value!r}"))
     return errors
+
+
+def unknown_name(name: str, text: str, known: set[str]) -> str:
+    """The problem of an expression reading a name nothing defines (with the nearest names)."""
+    import difflib
+
+    near = difflib.get_close_matches(name, sorted(known), n=3, cutoff=0.6)
+    hint = f"; did you mean {' or '.join(repr(n) for n in near)}?" if near else ""
+    return (f"unknown name {name!r} in {text!r}{hint} (a value is a number, a range [low, high], {{choice = [...]}} "
+            "or an expression of the names docs/specs.md lists)")
 
 
 def decimal_sum(values) -> list[float]:
