@@ -46,7 +46,6 @@ import itertools
 import json
 import math
 import platform
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -379,33 +378,30 @@ def pivot_markdown(rows: list[dict], grid: Grid) -> str:
 
 # ----------------------------------------------------------------------------------- command
 def add_arguments(parser) -> None:
+    from radsim.cli import at_least
+
     parser.add_argument("--config", required=True, help="the grid, a TOML file (see `radsim sweep` docs)")
     parser.add_argument("--out", required=True, help="output folder: new, empty, or a sweep to resume")
     parser.add_argument("--engine", default="local", choices=("local", "ray"),
                         help="local: this machine's processes; ray: one Ray task per cell (pip install 'radsim[ray]')")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=at_least(1), default=1,
                         help="local: processes; ray: CPUs of a fresh local Ray instance (default %(default)s)")
     parser.add_argument("--address", default=None,
                         help="ray only: 'local' (default), 'auto', HOST:PORT or ray://HOST:PORT")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
+
+
+INTERRUPTED = "interrupted; finished cells are kept: run the same command again to resume"
 
 
 def run(args) -> int:
-    from radsim.engines import EngineError
+    from radsim.errors import OptionError
 
-    try:
-        if args.address is not None and args.engine != "ray":
-            raise SweepError("--address only applies to --engine ray")
-        grid = load_grid(args.config)
-        rows = sweep(grid, args.out, engine=args.engine, workers=args.workers, address=args.address,
-                     progress=not args.no_progress)
-    except KeyboardInterrupt:
-        print("radsim sweep: interrupted; finished cells are kept: run the same command again to resume",
-              file=sys.stderr)
-        return 130
-    except (ValueError, OSError, EngineError) as e:
-        print(f"radsim sweep: {e}", file=sys.stderr)
-        return 2
+    if args.address is not None and args.engine != "ray":
+        raise OptionError("--address only applies to --engine ray")
+    grid = load_grid(args.config)
+    rows = sweep(grid, args.out, engine=args.engine, workers=args.workers, address=args.address,
+                 progress=not (args.quiet or args.no_progress))
     print(f"wrote {len(rows)} rows of {len(grid.cells())} cells to {Path(args.out) / 'results.csv'} "
           f"(pivot: results.md)")
     return 0

@@ -31,6 +31,7 @@ from .errors import OptionError, is_user_error, one_line
 COMMANDS = {
     "demo": ("accumulate.commands.demo", "simulate a short drive, run and score every method, write a report"),
     "generate": ("radsim.datasets.generate", "write simulated sequences in the View-of-Delft layout"),
+    "spec": ("radsim.specs.cli", "print a preset as an editable spec file, or check spec files (every problem)"),
     "score-ego": ("accumulate.commands.score_ego", "score ego-motion estimators against exact truth"),
     "score-accumulation": ("accumulate.commands.score_accumulation", "score N-scan accumulation (ego x dynamic correction)"),
     "accumulate": ("accumulate.commands.accumulate", "write an accumulated radar_Nframes-style tree"),
@@ -46,7 +47,7 @@ GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 NOTHING_WRITTEN = "interrupted; nothing was written"
 RESUMES = "interrupted; run the same command again to resume"
 # commands whose module does not declare INTERRUPTED yet but resume by design
-_INTERRUPTED_FALLBACK = {"generate": RESUMES}
+_INTERRUPTED_FALLBACK: dict[str, str] = {}
 
 
 # --------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ import threading
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, wait
 
+from .errors import RadsimError
 from .parallel import spawn_pool
 
 ENGINES = ("local", "ray")
@@ -40,8 +41,10 @@ RAY_INSTALL_HINT = f"pip install 'radsim[ray]' (or pip install '{RAY_REQUIREMENT
 LOCAL_OBJECT_STORE_BYTES = 200 * 1024 ** 2  # a fresh local instance: units pass specs of a few MB
 
 
-class EngineError(RuntimeError):
-    """An engine cannot run (Ray missing, cluster unreachable, a worker process died)."""
+class EngineError(RadsimError, RuntimeError):
+    """An engine cannot run (Ray missing, cluster unreachable, a worker process died): the user can
+    act on it (install Ray, check the address, rerun to resume), so the command line prints it as
+    one line."""
 
 
 def make_engine(name: str = "local", workers: int = 1, address: str | None = None, **options):

@@ -4,6 +4,7 @@
 
     radsim fidelity --real PATH/TO/view_of_delft_PUBLIC --out report/
     radsim fidelity --real ../shared/vod_example --scenario urban intersection --seeds 3 --frames 10 --out r/
+    radsim fidelity --real ../shared/vod_example --spec drive.toml --out r/      # your own scene and sensors
 
 compares the single radar scans of any VoD-layout tree (``DIR/radar/training/velodyne/NNNNN.bin``:
 real VoD, its example frames, or a tree written by ``radsim generate``) with scans simulated by
@@ -214,14 +215,17 @@ def measure_real(root, progress: bool = True) -> ScanStatistics:
 
 def measure_synthetic(scenarios=("urban", "intersection"), seeds: int = 3, frames: int = 10, radar="vod",
                       progress: bool = True) -> ScanStatistics:
-    """Histograms of simulated scans: every scenario x seed ``0..seeds-1``, ``frames`` per sequence."""
+    """Histograms of simulated scans: every scenario (a preset or a spec file) x seed
+    ``0..seeds-1``, ``frames`` per sequence; ``radar`` None: each spec's own radar (``vod`` for presets)."""
     from .simulator import Simulator
+    from .specs.spec import is_spec_path
 
     stats = ScanStatistics()
     jobs = [(sc, seed) for sc in scenarios for seed in range(seeds)]
     with _bar(None, len(jobs) * frames, "simulated scans", progress) as bar:
         for sc, seed in jobs:
-            sim = Simulator(sc, seed=seed, lidar=False, radar=radar)
+            own = {} if radar is None and is_spec_path(sc) else {"radar": radar or "vod"}
+            sim = Simulator(sc, seed=seed, lidar=False, **own)
             for j in synthetic_frame_indices(len(sim), frames):
                 stats.add(sim.frame(j).radar)
                 bar.update()
@@ -328,20 +332,30 @@ class FidelityReport:
 
 
 def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int = 3, frames: int = 10,
-             radar="vod", progress: bool = True, title: str = "Radar fidelity") -> FidelityReport:
-    """Compare the radar scans of the VoD tree ``real_dir`` with simulated ones; write the report to
-    ``out`` (``fidelity.csv``, ``fidelity.png``, ``fidelity.md``) when given."""
+             radar="vod", progress: bool = True, title: str = "Radar fidelity", specs=()) -> FidelityReport:
+    """Compare the radar scans of the VoD tree ``real_dir`` with simulated ones (the presets
+    ``scenarios`` and the spec files ``specs``); write the report to ``out`` (``fidelity.csv``,
+    ``fidelity.png``, ``fidelity.md``) when given. ``radar`` None: ``vod`` for the presets, each
+    spec's own radar."""
     from .scenario import PRESETS
     from .sensors.radar import RadarConfig
+    from .specs import Spec
 
     unknown = [s for s in scenarios if s not in PRESETS]
     if unknown:  # before streaming what may be thousands of real scans
         raise ValueError(f"--scenario: unknown preset {unknown[0]!r}; choose from {', '.join(PRESETS)}")
-    RadarConfig.coerce(radar, "--radar")
+    for path in specs:
+        Spec.load(path)  # every problem named before any work
+    scenarios = tuple(scenarios) + tuple(str(p) for p in specs)
+    if radar is not None:
+        RadarConfig.coerce(radar, "--radar")
     real = measure_real(real_dir, progress)
     synthetic = measure_synthetic(tuple(scenarios), seeds, frames, radar, progress)
     rows = compare(real, synthetic)
-    radar_name = radar if isinstance(radar, str) else "custom"
+    if radar is None:
+        radar_name = "vod` (presets) / each spec's own `radar" if specs else "vod"
+    else:
+        radar_name = radar if isinstance(radar, str) else "custom"
     syn_name = (f"radsim `{radar_name}` radar, {' + '.join(scenarios)}, seeds 0-{seeds - 1}, "
                 f"{frames} frames per sequence spread over its drive")
     md = f"# {title}\n\n" + markdown(rows, real, synthetic, f"`{real_dir}`", syn_name) + \
@@ -357,11 +371,14 @@ def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int
 # --- command line ------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--real", required=True, metavar="DIR", help="a VoD-layout tree (radar/training/velodyne)")
-    parser.add_argument("--scenario", nargs="+", default=["urban", "intersection"], metavar="NAME",
-                        help="scenario presets to simulate (default: urban intersection)")
+    parser.add_argument("--scenario", nargs="+", default=None, metavar="NAME",
+                        help="scenario presets to simulate (default: urban intersection; none with --spec)")
+    parser.add_argument("--spec", nargs="+", default=[], metavar="FILE",
+                        help="spec files to simulate (their own radar unless --radar is given)")
     parser.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per scenario (default 3)")
     parser.add_argument("--frames", type=int, default=10, help="scans per sequence, spread over it (default 10)")
-    parser.add_argument("--radar", default="vod", metavar="PRESET", help="radar preset (default vod)")
+    parser.add_argument("--radar", default=None, metavar="PRESET",
+                        help="radar preset (default: vod for the presets, a spec's own radar)")
     parser.add_argument("--out", required=True, help="output folder (fidelity.csv, fidelity.png, fidelity.md)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -371,8 +388,9 @@ def run(args) -> int:
         print(f"radsim fidelity: --seeds and --frames must be >= 1, got {args.seeds}, {args.frames}", file=sys.stderr)
         return 2
     try:
-        report = fidelity(args.real, args.out, args.scenario, args.seeds, args.frames, args.radar,
-                          progress=not args.no_progress)
+        scenarios = args.scenario if args.scenario is not None else ([] if args.spec else ["urban", "intersection"])
+        report = fidelity(args.real, args.out, scenarios, args.seeds, args.frames, args.radar,
+                          progress=not args.no_progress, specs=args.spec)
     except (ValueError, OSError) as e:
         print(f"radsim fidelity: {e}", file=sys.stderr)
         return 2

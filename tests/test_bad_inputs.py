@@ -42,10 +42,22 @@ CASES = [
     ("demo-frames-word", "demo --frames many --out {tmp}/d", "--frames must be an integer, got 'many'"),
     ("demo-unknown-option", "demo --fast --out {tmp}/d", "unrecognized arguments: --fast"),
     # generate (its own checks, through the same boundary)
-    ("generate-frames-0", "generate --out {tmp}/g --frames 0", "frames must be an integer >= 1"),
+    ("generate-frames-0", "generate --out {tmp}/g --frames 0", "--frames must be >= 1, got 0"),
     ("generate-option", "generate --out {tmp}/g --option bad", "--option"),
     ("generate-no-out", "generate --frames 3", "the following arguments are required: --out"),
-    ("generate-sequences-word", "generate --out {tmp}/g --sequences two", "--sequences: invalid int value: 'two'"),
+    ("generate-sequences-word", "generate --out {tmp}/g --sequences two", "--sequences must be an integer, got 'two'"),
+    ("generate-option-value", "generate --out {tmp}/g --option actors=forty", "--option actors: actors.count: unknown "
+     "name 'forty'"),
+    ("generate-option-unknown", "generate --out {tmp}/g --option pedestrain=3", "--option pedestrain: pedestrain: unknown "
+     "option"),
+    ("generate-option-radar", "generate --out {tmp}/g --option radar={{\"az_fov_deg\":-3}}",
+     "--option radar: radar.az_fov_deg: must be > 0, got -3"),
+    ("generate-spec-missing", "generate --out {tmp}/g --spec {tmp}/nope.toml", "--spec {tmp}/nope.toml: no such file"),
+    ("generate-spec-and-scenario", "generate --out {tmp}/g --spec {tmp}/nope.toml --scenario urban",
+     "--scenario: not allowed with argument --spec"),
+    ("generate-from-missing", "generate --out {tmp}/g --from {tmp}/radsim.json", "--from {tmp}/radsim.json: no such file"),
+    ("generate-from-with-seed", "generate --out {tmp}/g --from {tree}/radsim.json --seed 3",
+     "--seed does not apply with --from"),
     # score-ego
     ("score-ego-no-data", "score-ego --data /nonexistent --out {tmp}/s", "--data /nonexistent: no such folder"),
     ("score-ego-scenario", "score-ego --scenario highway --out {tmp}/s", "--scenario highway: unknown preset"),

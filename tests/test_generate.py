@@ -50,7 +50,7 @@ def radar_only(tmp_path_factory):
 
 
 def _sim(meta, s):
-    return gen.sequence_spec(meta["generator"], s).make()
+    return gen.sequence_spec(meta, s).make()
 
 
 def file_stats(root: Path) -> dict[str, tuple[int, int]]:
@@ -193,10 +193,11 @@ def test_workers_and_chunks_give_identical_bytes(small, radar_only, tmp_path, mo
 
 def test_units_cover_the_frames_in_chunks(tmp_path):
     spec = dict(scenario="urban", sequences=2, frames=10, seed=0, lidar=False, gap=1, split=[1, 0, 0], options={})
-    meta = {"generator": spec, "sequences": [{"sequence": s, "first_frame": 11 * s, "frames": 10} for s in (0, 1)]}
-    one = gen.plan_units(tmp_path, meta, [None, None], spec, slots=1)
+    meta = {"generator": spec, "spec": {"scenario": {"preset": "urban"}},
+            "sequences": [{"sequence": s, "first_frame": 11 * s, "frames": 10} for s in (0, 1)]}
+    one = gen.plan_units(tmp_path, meta, [None, None], slots=1)
     assert [(u.sequence, u.start, u.stop) for u in one] == [(0, 0, 10), (1, 0, 10)]  # whole sequences
-    four = gen.plan_units(tmp_path, meta, [None, None], spec, slots=2, chunk=4)
+    four = gen.plan_units(tmp_path, meta, [None, None], slots=2, chunk=4)
     assert [(u.sequence, u.start, u.stop) for u in four] == [(0, 0, 3), (0, 3, 7), (0, 7, 10),
                                                              (1, 0, 3), (1, 3, 7), (1, 7, 10)]
     assert len({u.key for u in four}) == 2 and all(Path(u.out).is_absolute() for u in four)
@@ -344,7 +345,7 @@ def test_cli_zero_odometry_pose_chain_is_exact(tmp_path):
 
 def test_cli_rejects_bad_arguments(tmp_path, capsys):
     assert cli_main(["generate", "--out", str(tmp_path / "x"), "--frames", "0", "--no-progress"]) == 2
-    assert "frames must be an integer >= 1" in capsys.readouterr().err
+    assert "--frames must be >= 1, got 0" in capsys.readouterr().err
     assert cli_main(["generate", "--out", str(tmp_path / "x"), "--option", "bad", "--no-progress"]) == 2
 
 

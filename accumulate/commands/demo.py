@@ -36,7 +36,7 @@ from ..evaluation.accumulation import COLUMNS, TABLE_COLUMNS, score_accumulation
 from ..evaluation.ego import BASELINE, SUMMARY_COLUMNS, run_method, score_methods
 from ..evaluation.point_errors import point_errors, summarize
 from ..reporting import csv_text, informative_columns, markdown_table, sorted_by
-from .sources import Source, choose_correctors, choose_estimators
+from .sources import Source, check_spec, choose_correctors, choose_estimators
 
 EGO_FOR_DYN = ("em-p", "em-vrr", "em-oracle")  # ego rows crossed with every corrector (with --ego all)
 BOTH = ("none", "dyn-oracle")  # correctors crossed with every ego row
@@ -60,7 +60,11 @@ HOW_TO_READ = """\
 
 def add_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, default=Path("radsim_demo"), help="report folder")
-    parser.add_argument("--scenario", default="urban", help="scenario preset: straight, urban or intersection")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--scenario", default=None,
+                      help="scenario preset: straight, urban (the default), intersection, campus, old_town")
+    what.add_argument("--spec", default=None, metavar="FILE",
+                      help="a spec file (.toml or .json): your own scene and sensors (docs/specs.md)")
     parser.add_argument("--seed", type=at_least(0), default=0)
     parser.add_argument("--frames", type=at_least(2), default=50, help="delivered frames (10 Hz) to simulate")
     parser.add_argument("--scans", type=at_least(1), default=5, help="accumulation horizon N")
@@ -77,8 +81,12 @@ def run(args) -> int:
 
     t_start = time.perf_counter()
     out = Path(args.out)
-    if args.scenario not in PRESETS:
-        raise OptionError(f"--scenario {args.scenario}: unknown preset; choose from {', '.join(PRESETS)}")
+    if args.spec is not None:
+        check_spec(args.spec)
+    else:
+        args.scenario = args.scenario or "urban"
+        if args.scenario not in PRESETS:
+            raise OptionError(f"--scenario {args.scenario}: unknown preset; choose from {', '.join(PRESETS)}")
     if args.frames < args.scans:
         raise OptionError(f"--frames {args.frames} is fewer than --scans {args.scans}: an accumulation of "
                           f"{args.scans} scans needs at least {args.scans} frames")
@@ -89,7 +97,7 @@ def run(args) -> int:
     for line in notes + dyn_notes:
         note(args, line)
 
-    sim = Simulator(args.scenario, seed=args.seed, frames=args.frames, lidar=True)
+    sim = Simulator(args.spec or args.scenario, seed=args.seed, frames=args.frames, lidar=True)
     frames = [sim.frame(j) for j in progress(range(len(sim)), desc="simulate", unit="frame", quiet=args.quiet)]
     truth_readers = {m.name for m in egos if getattr(m, "reads_truth", False)}
     # every ego row with `none` and `dyn-oracle`; the other correctors with a few ego rows
@@ -173,7 +181,7 @@ class Summary:
         return text
 
     def text(self, args, n_frames: int, elapsed: float) -> str:
-        lines = [f"radsim demo: {args.scenario}, seed {args.seed}, {n_frames} frames, {args.scans}-scan "
+        lines = [f"radsim demo: {args.spec or args.scenario}, seed {args.seed}, {n_frames} frames, {args.scans}-scan "
                  f"accumulation ({elapsed:.0f} s)"]
         if self.ego_sentence():
             lines.append("  ego-motion: " + self.ego_sentence().replace("**", ""))
@@ -194,11 +202,13 @@ def _report(sim, frames, ego_rows, acc_rows, args, ref, elapsed, summary: Summar
     intervals = np.diff([f.truth.radar_capture_time for f in frames]) * 1e3
     ego_sorted = sorted_by(ego_rows, "rpe_trans_median_m", "scd_mean_m")
     acc_sorted = sorted_by(acc_rows, "dynamic_err_median_m", "static_err_median_m")
+    what = f"Spec `{args.spec}` (scenario `{sim.scenario.name}`)" if args.spec else f"Scenario `{args.scenario}`"
+    radar = "the spec's" if args.spec else "default `vod`"
     lines = [
         "# radsim demo report",
         "",
-        f"Scenario `{args.scenario}`, seed {args.seed}: {len(frames)} delivered frames (10 Hz), "
-        f"{len(sim.scenario.actors)} moving actors, default `vod` radar "
+        f"{what}, seed {args.seed}: {len(frames)} delivered frames (10 Hz), "
+        f"{len(sim.scenario.actors)} moving actors, {radar} radar "
         f"({np.mean([len(f.radar) for f in frames]):.0f} points a scan), 64-beam lidar, noisy odometry. "
         f"Radar captured at ~13 Hz: intervals between delivered scans {sorted({int(x) for x in np.round(intervals)})} ms. "
         f"Wall time {elapsed:.0f} s.",

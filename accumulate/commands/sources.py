@@ -1,4 +1,5 @@
-"""Where a scoring command's frames come from: a VoD-layout tree (``--data``) or a simulation (``--scenario``).
+"""Where a scoring command's frames come from: a VoD-layout tree (``--data``) or a simulation (``--scenario``
+a preset, or ``--spec FILE``: your own scene and sensors, ``docs/specs.md``).
 
 Everything is checked before a frame is read or simulated (:func:`resolve_source`), and the
 methods are chosen against what the source will hold (:func:`choose_estimators`), so a bad option
@@ -13,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from radsim.cli import at_least, existing_folder, progress
+from radsim.cli import at_least, existing_file, existing_folder, progress
 from radsim.errors import OptionError
 
 from ..evaluation.ego import BASELINE
@@ -27,14 +28,16 @@ def add_source_arguments(parser, data_help: str, frames_help: str, min_frames: i
     """The options ``score-ego`` and ``score-accumulation`` share: a data tree or a simulation."""
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", help=data_help)
-    src.add_argument("--scenario", help="simulated scenario preset: straight, urban or intersection")
+    src.add_argument("--scenario", help="simulated scenario preset: straight, urban, intersection, campus, old_town")
+    src.add_argument("--spec", metavar="FILE", help="simulate a spec file (.toml or .json): your own scene and sensors")
     parser.add_argument("--frames", type=at_least(min_frames), default=None,
                         help=f"{frames_help} (default: every frame of the tree / the preset's 20 s)")
     parser.add_argument("--seed", type=at_least(0), default=0, help="simulation seed")
     if sequences:
         parser.add_argument("--sequences", type=at_least(1), default=None,
                             help="simulation: sequences 0..K-1 of the seed (default 1)")
-    parser.add_argument("--radar", default=None, help="simulation: radar model, vod or ideal (default vod)")
+    parser.add_argument("--radar", default=None, help="simulation: radar model, vod or ideal (default: vod, or the "
+                                                      "spec's)")
     parser.add_argument("--expose-radar-timestamp", action="store_true",
                         help="simulation: give methods the radar's own capture stamps")
     lidar = parser.add_mutually_exclusive_group()
@@ -58,6 +61,8 @@ class Source:
     def describe(self, args) -> str:
         if self.data is not None:
             return str(self.data)
+        if getattr(args, "spec", None):
+            return f"spec {args.spec}, seed {args.seed}" + (f", radar {args.radar}" if args.radar else "")
         return f"scenario {args.scenario}, seed {args.seed}, radar {args.radar or 'vod'}"
 
 
@@ -81,14 +86,23 @@ def resolve_source(args, lidar_default: bool = False) -> Source:
         return Source(root, lidar, truth, why)
     from radsim.scenario.presets import PRESETS
 
-    if args.scenario not in PRESETS:
-        raise OptionError(f"--scenario {args.scenario}: unknown preset; choose from {', '.join(PRESETS)}")
     radars = _radar_presets()
     if args.radar is not None and args.radar not in radars:
         raise OptionError(f"--radar {args.radar}: unknown radar model; choose from {', '.join(radars)}")
+    if getattr(args, "spec", None) is not None:
+        check_spec(args.spec)
+    elif args.scenario not in PRESETS:
+        raise OptionError(f"--scenario {args.scenario}: unknown preset; choose from {', '.join(PRESETS)}")
     lidar = bool(args.lidar) if args.lidar is not None else lidar_default
     why = "(--no-lidar)" if args.lidar is False else "(add --lidar to simulate it)"
     return Source(None, lidar, True, why)
+
+
+def check_spec(path, option: str = "--spec"):
+    """The spec of ``--spec FILE``, checked (every problem is named; the first one in the message)."""
+    from radsim.specs import Spec
+
+    return Spec.load(existing_file(path, option))
 
 
 def _radar_presets() -> tuple[str, ...]:
@@ -137,8 +151,13 @@ def simulate(args, sequence: int = 0, lidar: bool = True, bar=None) -> list:
     """The frames of one simulated sequence, as :func:`add_source_arguments`'s options ask."""
     from radsim.simulator import Simulator
 
-    sim = Simulator(scenario=args.scenario, seed=args.seed, sequence=sequence, frames=args.frames, lidar=lidar,
-                    radar=args.radar or "vod", timing={"expose_radar_timestamp": bool(args.expose_radar_timestamp)})
+    options = {}
+    if args.radar is not None or not getattr(args, "spec", None):
+        options["radar"] = args.radar or "vod"
+    if args.expose_radar_timestamp or not getattr(args, "spec", None):  # a spec's own timing unless asked
+        options["timing"] = {"expose_radar_timestamp": bool(args.expose_radar_timestamp)}
+    source = args.spec if getattr(args, "spec", None) else args.scenario
+    sim = Simulator(source, seed=args.seed, sequence=sequence, frames=args.frames, lidar=lidar, **options)
     frames = []
     for i in range(len(sim)):
         frames.append(sim.frame(i))

@@ -4,11 +4,14 @@
 
     radsim generate --scenario urban --sequences 4 --frames 200 --seed 0 --out DIR [--workers N] [--no-lidar]
                     [--engine local|ray] [--address ADDR] [--chunk FRAMES]
+    radsim generate --spec drive.toml --sequences 4 --frames 200 --out DIR     # your own scene and sensors
+    radsim generate --from DIR/radsim.json --out NEW                           # the same bytes again
 
 writes (``NNNNN`` = 5-digit frame number)::
 
-    DIR/radsim.json                                     written first: version, seed, full config,
-                                                        frame range, split and timestamps per sequence
+    DIR/radsim.json                                     written first: version, the command's arguments,
+                                                        the fully resolved spec, frame range, split and
+                                                        timestamps per sequence
     DIR/lidar/training/{calib,velodyne,label_2,pose}/NNNNN.*
     DIR/radar/training/{calib,velodyne}/NNNNN.*
     DIR/radar_3frames/training/velodyne/NNNNN.bin       last 3 / 5 scans of the same sequence,
@@ -18,6 +21,13 @@ writes (``NNNNN`` = 5-digit frame number)::
 
 Frame numbers run on across sequences with ``--gap`` unused numbers between sequences (like VoD's
 clips), so sequence ``s`` holds frames ``s * (frames + gap)`` onwards.
+
+What is simulated. Every run resolves its arguments (``--scenario`` and ``--option`` /
+``--odometry``, or ``--spec FILE`` with them laid over it) into one spec
+(:class:`radsim.specs.Spec`), and radsim.json records it fully resolved (``spec``: every table,
+every default, mesh files with their SHA-256), beside the arguments as given (``generator``).
+Every sequence is simulated from that spec, so ``--from DIR/radsim.json`` writes the same bytes
+again (with the same radsim version).
 
 How it runs. The work unit is a chunk of contiguous frames of one sequence (:class:`WorkUnit`):
 the unit makes its sequence's simulator once (the scene, built by the driver for ``radsim.json``,
@@ -51,16 +61,17 @@ made by reading the files back.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import OptionError, OutputError
 from ..geometry import apply_T
 from . import vod_files as vf
 from .truth_io import TRUTH_VERSION, truth_bytes
@@ -72,10 +83,6 @@ DEFAULT_SPLIT = (0.6, 0.15, 0.25)  # roughly VoD's 5139 / 1296 / 2247 frames
 MIN_UNIT_FRAMES = 50  # a unit's fixed cost (simulator from its spec, the history scans) is ~60 ms
 UNITS_PER_SLOT = 3  # units per worker when sequences are split, so the last ones balance out
 COMMIT_SECONDS = 2.0  # a unit makes its written frames durable and visible at least this often
-
-
-class OutputError(ValueError):
-    """``--out`` cannot be written: the message names the option, the folder and why."""
 
 
 # ----------------------------------------------------------------------------------- layout
@@ -125,18 +132,36 @@ def split_sequences(n_sequences: int, fractions=DEFAULT_SPLIT) -> list[str]:
 
 
 # ----------------------------------------------------------------------------------- metadata
-def sequence_spec(spec: dict, sequence: int):
-    """The :class:`~radsim.simulator.SimulatorSpec` of one sequence of the dataset ``spec``."""
+def dataset_spec(meta: dict):
+    """The :class:`~radsim.specs.Spec` a dataset was simulated from (its ``radsim.json``'s ``spec``)."""
+    from ..specs.spec import Spec
+
+    key = json.dumps(meta["spec"], sort_keys=True)
+    spec = _SPECS.get(key)
+    if spec is None:
+        spec = _SPECS[key] = Spec.from_dict(meta["spec"], source="radsim.json spec")
+    return spec
+
+
+_SPECS: dict = {}  # resolved spec (as JSON) -> Spec, so that a dataset's spec is validated once per process
+
+
+def sequence_spec(meta: dict, sequence: int):
+    """The :class:`~radsim.simulator.SimulatorSpec` of one sequence of the dataset ``meta``
+    (the ``radsim.json`` content, or ``{"generator": ..., "spec": ...}``)."""
     from ..simulator import SimulatorSpec
 
-    return SimulatorSpec(spec["scenario"], seed=spec["seed"], sequence=sequence, frames=spec["frames"],
-                         lidar=spec["lidar"], **spec["options"])
+    gen, spec = meta["generator"], dataset_spec(meta)
+    return SimulatorSpec(spec.scenario, seed=gen["seed"], sequence=sequence, frames=gen["frames"],
+                         **spec.simulator_options())
 
 
-def _unit_key(generator: dict, sequence: int) -> str:
-    """Names one sequence's simulator in a worker's cache: the dataset's arguments and the sequence."""
-    keys = ("scenario", "sequences", "frames", "seed", "lidar", "gap", "split", "options")
-    return json.dumps({**{k: generator[k] for k in keys}, "sequence": sequence}, sort_keys=True)
+def _unit_key(meta: dict, sequence: int) -> str:
+    """Names one sequence's simulator in a worker's cache: the dataset's arguments, its spec and the sequence."""
+    keys = ("sequences", "frames", "seed", "gap", "split")
+    digest = hashlib.sha256(json.dumps(meta["spec"], sort_keys=True).encode()).hexdigest()[:16]
+    return json.dumps({**{k: meta["generator"][k] for k in keys}, "spec": digest, "sequence": sequence},
+                      sort_keys=True)
 
 
 def _describe_sequence(task) -> tuple[dict, object]:
@@ -144,9 +169,10 @@ def _describe_sequence(task) -> tuple[dict, object]:
     engine's first pass). The simulator stays in this worker's cache for a unit of the sequence."""
     from ..parallel import cached_simulator
 
-    spec, sequence, split = task
-    sim = cached_simulator(sequence_spec(spec, sequence), _unit_key(spec, sequence))
-    first = sequence * (spec["frames"] + spec["gap"])
+    head, sequence, split = task
+    gen = head["generator"]
+    sim = cached_simulator(sequence_spec(head, sequence), _unit_key(head, sequence))
+    first = sequence * (gen["frames"] + gen["gap"])
     entry = {
         "sequence": sequence, "split": split, "first_frame": first, "last_frame": first + len(sim) - 1,
         "frames": len(sim),
@@ -157,27 +183,27 @@ def _describe_sequence(task) -> tuple[dict, object]:
     return entry, sim.spec
 
 
-def _meta(spec: dict, entries: list[dict]) -> dict:
+def _meta(head: dict, entries: list[dict]) -> dict:
     import radsim
 
     meta = {"format": "radsim-vod", "radsim_version": radsim.__version__, "truth_version": TRUTH_VERSION,
-            "generator": {k: spec[k] for k in ("scenario", "sequences", "frames", "seed", "lidar", "gap",
-                                               "split", "options")},
-            "sequences": entries}
+            "generator": head["generator"], "spec": head["spec"], "sequences": entries}
     return json.loads(json.dumps(meta))  # normalise (tuples -> lists) so resume compares like with like
 
 
-def build_meta(spec: dict, engine=None) -> tuple[dict, list]:
+def build_meta(head: dict, engine=None) -> tuple[dict, list]:
     """The ``radsim.json`` content (JSON-able; floats round-trip exactly through ``json``) and each
     sequence's simulator spec with its scene built (sent with the units, so that they do not build
-    it again). The sequences are described on ``engine`` (default: here), in parallel."""
+    it again). ``head``: ``{"generator": the arguments, "spec": the resolved spec}``. The sequences
+    are described on ``engine`` (default: here), in parallel."""
     from ..engines import LocalEngine
 
-    splits = split_sequences(spec["sequences"], spec["split"])
-    tasks = [(spec, s, splits[s]) for s in range(spec["sequences"])]
+    gen = head["generator"]
+    splits = split_sequences(gen["sequences"], gen["split"])
+    tasks = [(head, s, splits[s]) for s in range(gen["sequences"])]
     found = {item[1]: result for item, result, _ in (engine or LocalEngine()).map(_describe_sequence, tasks)}
-    entries = [found[s][0] for s in range(spec["sequences"])]
-    return _meta(spec, entries), [found[s][1] for s in range(spec["sequences"])]
+    entries = [found[s][0] for s in range(gen["sequences"])]
+    return _meta(head, entries), [found[s][1] for s in range(gen["sequences"])]
 
 
 def check_out(out) -> Path:
@@ -270,26 +296,27 @@ class UnitResult:
     written: int  # frames written (the others were already complete)
 
 
-def plan_units(out: Path, meta: dict, specs: list, spec: dict, slots: int, chunk: int | None = None) -> list[WorkUnit]:
+def plan_units(out: Path, meta: dict, specs: list, slots: int, chunk: int | None = None) -> list[WorkUnit]:
     """The units of frames still to write. Each sequence is cut into chunks of about ``chunk``
     frames (default: one unit per sequence on one slot, else enough units for
     :data:`UNITS_PER_SLOT` per slot, each at least :data:`MIN_UNIT_FRAMES` frames)."""
     total = sum(s["frames"] for s in meta["sequences"])
     if chunk is None:
         chunk = total if slots <= 1 else max(MIN_UNIT_FRAMES, math.ceil(total / (UNITS_PER_SLOT * slots)))
-    names = _existing_names(out, spec["lidar"])
-    folders = frame_folders(out, spec["lidar"])
+    lidar = meta["generator"]["lidar"]
+    names = _existing_names(out, lidar)
+    folders = frame_folders(out, lidar)
     units = []
     for s, sequence_spec_ in zip(meta["sequences"], specs):
         n = s["frames"]
         pieces = max(1, math.ceil(n / chunk))
         bounds = [round(k * n / pieces) for k in range(pieces + 1)]  # nearly equal chunks
-        key = _unit_key(meta["generator"], s["sequence"])
+        key = _unit_key(meta, s["sequence"])
         for a, b in zip(bounds, bounds[1:]):
             done = all(frame_id(s["first_frame"] + j) + suffix in names[folder]
                        for j in range(a, b) for folder, suffix in folders)
             if not done:
-                units.append(WorkUnit(str(out.resolve()), s["sequence"], a, b, s["first_frame"], spec["lidar"],
+                units.append(WorkUnit(str(out.resolve()), s["sequence"], a, b, s["first_frame"], lidar,
                                       sequence_spec_, key))
     return units
 
@@ -414,39 +441,75 @@ def _stage_frame(staged, folders, unit: WorkUnit, sim, frame, history, calib_tex
 
 
 # ----------------------------------------------------------------------------------- driver
-def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200, seed: int = 0,
-             workers: int = 1, lidar: bool = True, gap: int = 100, split=DEFAULT_SPLIT,
+def resolve_spec(scenario: str | None = None, spec=None, frames: int = 200, lidar: bool | None = None,
+                 options: dict | None = None, option_name=None):
+    """The :class:`~radsim.specs.Spec` a run simulates: ``spec`` (a file, a dict, a Spec) or the
+    preset ``scenario`` (default ``urban``), Simulator ``options`` laid over it one by one (a bad
+    one raises naming it: ``option_name(key)`` gives its name, e.g. ``--option actors``), the lidar
+    as ``lidar`` says when not None, lengthened for ``frames``."""
+    from ..config import ConfigError
+    from ..specs.spec import Spec
+
+    if spec is not None and scenario is not None:
+        raise OptionError("--scenario and --spec: give one (a spec names its own scenario)")
+    if spec is not None:
+        resolved = spec if isinstance(spec, Spec) else Spec.load(spec)
+    else:
+        resolved = Spec.from_options(scenario or "urban")
+    for key, value in (options or {}).items():
+        try:
+            resolved = resolved.with_options(**{key: value})
+        except ConfigError as e:
+            name = option_name(key) if option_name else key
+            raise OptionError(f"{name}: {e}") from None
+    if lidar is not None:
+        resolved = resolved.with_options(lidar=bool(lidar))
+    return resolved.for_frames(int(frames))
+
+
+def generate(out, scenario: str | None = None, sequences: int = 1, frames: int = 200, seed: int = 0,
+             workers: int = 1, lidar: bool | None = None, gap: int = 100, split=DEFAULT_SPLIT,
              progress: bool = True, engine="local", address: str | None = None, chunk: int | None = None,
-             on_unit=None, **options) -> dict:
+             on_unit=None, spec=None, provenance: dict | None = None, **options) -> dict:
     """Write (or finish writing) a dataset; returns the ``radsim.json`` content.
 
-    ``options`` go to :class:`radsim.simulator.Simulator` (e.g. ``odometry="none"``) and must be
-    JSON-able, since they are recorded in ``radsim.json``. ``engine``: ``"local"`` (``workers``
-    processes; spawned, so a calling script needs the usual ``if __name__ == "__main__":`` guard),
-    ``"ray"`` (``address``: ``"local"`` by default, ``"auto"``, ``ray://HOST:PORT``) or an engine
-    object of :mod:`radsim.engines` (used as it is, not closed). ``chunk``: frames per work unit
-    (default: see :func:`plan_units`). ``on_unit(result, where)`` is called here for every finished
-    unit (``where``: the process or Ray node that wrote it).
+    What is simulated: the preset ``scenario`` (default ``urban``) or ``spec`` (a spec file, a
+    dict of its tables or a :class:`radsim.specs.Spec`), with ``options`` (any keyword of
+    :class:`radsim.simulator.Simulator`: ``odometry="none"``, ``radar={...}``, ``actors=12``)
+    laid over it; ``lidar`` (default: the spec's, on) switches the lidar. They must be JSON-able,
+    since radsim.json records them. ``engine``: ``"local"`` (``workers`` processes; spawned, so a
+    calling script needs the usual ``if __name__ == "__main__":`` guard), ``"ray"`` (``address``:
+    ``"local"`` by default, ``"auto"``, ``ray://HOST:PORT``) or an engine object of
+    :mod:`radsim.engines` (used as it is, not closed). ``chunk``: frames per work unit (default:
+    see :func:`plan_units`). ``on_unit(result, where)`` is called here for every finished unit
+    (``where``: the process or Ray node that wrote it). ``provenance``: the ``generator`` record to
+    write (``--from`` copies the original's, so that radsim.json is the same bytes).
     """
-    from tqdm import tqdm
-
+    from ..cli import progress as progress_bar
     from ..engines import make_engine
     from ..parallel import clear_simulators
 
     out = check_out(out)
     for name, v, lo in (("sequences", sequences, 1), ("frames", frames, 1), ("workers", workers, 1),
                         ("gap", gap, 1), ("seed", seed, 0)):
-        if int(v) != v or v < lo:
+        if isinstance(v, bool) or int(v) != v or v < lo:
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
     if chunk is not None and (int(chunk) != chunk or chunk < 1):
         raise ValueError(f"chunk must be an integer >= 1 (frames per work unit), got {chunk!r}")
-    spec = {"scenario": scenario, "sequences": int(sequences), "frames": int(frames), "seed": int(seed),
-            "lidar": bool(lidar), "gap": int(gap), "split": [float(x) for x in split], "options": options}
     try:
         json.dumps(options)
     except TypeError as e:
         raise ValueError(f"simulator options must be JSON-able to be recorded in radsim.json: {e}") from None
-    split_sequences(spec["sequences"], spec["split"])  # bad fractions fail here, before any work
+    split = [float(x) for x in split]
+    split_sequences(int(sequences), split)  # bad fractions fail here, before any work
+    resolved = resolve_spec(scenario, spec, frames, lidar, options)
+    spec_file = str(Path(spec).resolve()) if isinstance(spec, (str, Path)) else None
+    generator = provenance or {"scenario": resolved.scenario.name, "sequences": int(sequences), "frames": int(frames),
+                               "seed": int(seed), "lidar": resolved.lidar, "gap": int(gap), "split": split,
+                               "options": options, "spec_file": spec_file}
+    head = json.loads(json.dumps({"generator": generator, "spec": resolved.to_dict()}))
+    if head["spec"] != json.loads(json.dumps(dataset_spec(head).to_dict())):  # resolving must be idempotent
+        raise AssertionError("the resolved spec does not resolve to itself")  # a bug, never bad input
 
     own = isinstance(engine, str)
     runner = make_engine(engine, workers=int(workers), address=address) if own else engine
@@ -454,22 +517,19 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
         runner.start()  # workers start (import radsim, ~0.5 s) meanwhile
         # the first pass: here for the local engine (it overlaps the workers' start), in tasks on Ray
         # (a cluster describes thousands of sequences in parallel)
-        meta, specs = build_meta(spec, runner if runner.name == "ray" else None)
+        meta, specs = build_meta(head, runner if runner.name == "ray" else None)
         out.mkdir(parents=True, exist_ok=True)
         _write_or_check_meta(out, meta)
         _remove_stale_temp_files(out)
         _write_image_sets(out, meta)
-        units = plan_units(out, meta, specs, spec, runner.slots, chunk)
+        units = plan_units(out, meta, specs, runner.slots, chunk)
         total = sum(s["frames"] for s in meta["sequences"])
-        bar = tqdm(total=total, initial=total - sum(u.frames for u in units), unit="frame",
-                   desc=f"radsim generate {out.name}", disable=not progress)
-        try:
+        with progress_bar(total=total, initial=total - sum(u.frames for u in units), unit="frame",
+                          desc=f"radsim generate {out.name}", quiet=not progress) as bar:
             for _, result, where in runner.map(write_unit, units):
                 bar.update(result.stop - result.start)
                 if on_unit is not None:
                     on_unit(result, where)
-        finally:
-            bar.close()
     finally:
         if own:
             runner.close()
@@ -482,31 +542,65 @@ def generate(out, scenario: str = "urban", sequences: int = 1, frames: int = 200
     return meta
 
 
+def regenerate(source, out, **engine_options) -> dict:
+    """The dataset of ``source`` (a ``radsim.json``, or the folder holding it) written again into
+    ``out``: the same arguments and the same resolved spec, so the same bytes (``engine_options``:
+    ``workers``, ``engine``, ``address``, ``chunk``, ``progress``, ``on_unit``)."""
+    path = Path(source)
+    if path.is_dir():
+        path = path / "radsim.json"
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise OptionError(f"--from {path}: not a radsim.json ({e})") from None
+    if not (isinstance(meta, dict) and meta.get("format") == "radsim-vod" and isinstance(meta.get("spec"), dict)
+            and isinstance(meta.get("generator"), dict)):
+        raise OptionError(f"--from {path}: not the radsim.json of a dataset radsim generate wrote (with its spec)")
+    gen = meta["generator"]
+    if Path(out).resolve() == path.parent.resolve():
+        raise OptionError(f"--out {out}: is the dataset --from names; give a new folder")
+    return generate(out, spec=meta["spec"], sequences=gen["sequences"], frames=gen["frames"], seed=gen["seed"],
+                    lidar=gen["lidar"], gap=gen["gap"], split=gen["split"], provenance=gen, **engine_options)
+
+
+INTERRUPTED = "interrupted; the frames written so far are complete: run the same command again to resume"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..cli import at_least
+
     parser.add_argument("--out", required=True,
                         help="output folder: new, empty, or a radsim dataset to resume (anything else is refused)")
-    parser.add_argument("--scenario", default="urban", help="scenario preset: straight, urban, intersection")
-    parser.add_argument("--sequences", type=int, default=1, help="number of sequences (clips)")
-    parser.add_argument("--frames", type=int, default=200, help="frames per sequence (10 Hz)")
-    parser.add_argument("--seed", type=int, default=0, help="dataset seed (same seed, same bytes)")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--scenario", default=None,
+                      help="scenario preset: straight, urban (the default), intersection, campus, old_town")
+    what.add_argument("--spec", default=None, metavar="FILE",
+                      help="a spec file (.toml or .json): your own scenario and sensors (docs/specs.md)")
+    what.add_argument("--from", dest="from_", default=None, metavar="RADSIM_JSON",
+                      help="regenerate the dataset of this radsim.json (its arguments and spec): the same bytes")
+    parser.add_argument("--sequences", type=at_least(1), default=None, help="number of sequences (clips) (default: 1)")
+    parser.add_argument("--frames", type=at_least(1), default=None, help="frames per sequence (10 Hz) (default: 200)")
+    parser.add_argument("--seed", type=at_least(0), default=None, help="dataset seed (same seed, same bytes) (default: 0)")
     parser.add_argument("--engine", default="local", choices=("local", "ray"),
                         help="local: this machine's processes; ray: one Ray task per work unit (pip install 'radsim[ray]')")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=at_least(1), default=1,
                         help="local: processes; ray: CPUs of a fresh local Ray instance (the bytes do not depend on it)")
     parser.add_argument("--address", default=None,
                         help="ray only: 'local' (default, a fresh instance), 'auto' (the cluster of `ray start`), "
                              "HOST:PORT or ray://HOST:PORT")
-    parser.add_argument("--chunk", type=int, default=None,
+    parser.add_argument("--chunk", type=at_least(1), default=None,
                         help="frames per work unit (default: whole sequences on one worker, else about 3 units per worker)")
     parser.add_argument("--no-lidar", action="store_true", help="skip the lidar (much faster; no lidar/velodyne)")
-    parser.add_argument("--odometry", default="default", choices=("default", "none"),
-                        help="odometry noise preset ('none': exact poses)")
-    parser.add_argument("--gap", type=int, default=100, help="unused frame numbers between sequences")
-    parser.add_argument("--split", default=",".join(map(str, DEFAULT_SPLIT)),
-                        help="train,val,test fractions of the sequences (default %(default)s)")
+    parser.add_argument("--odometry", default=None, choices=("default", "none"),
+                        help="odometry noise preset ('none': exact poses) (default: the spec's, default)")
+    parser.add_argument("--gap", type=at_least(1), default=None, help="unused frame numbers between sequences "
+                                                                      "(default: 100)")
+    parser.add_argument("--split", default=None,
+                        help=f"train,val,test fractions of the sequences (default: {','.join(map(str, DEFAULT_SPLIT))})")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
-                        help="extra Simulator keyword, value as JSON (e.g. timing='{\"radar_jitter_s\": 0.002}')")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+                        help="a Simulator keyword, value as JSON, laid over the scenario or spec (e.g. "
+                             "timing='{\"radar_jitter_s\": 0.002}', actors=12, radar='{\"az_fov_deg\": 30}')")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
 
 
 def _parse_options(items: list[str]) -> dict:
@@ -514,7 +608,7 @@ def _parse_options(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.isidentifier():
-            raise ValueError(f"--option expects KEY=JSON, got {item!r}")
+            raise OptionError(f"--option expects KEY=JSON, got {item!r}")
         try:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -522,27 +616,43 @@ def _parse_options(items: list[str]) -> dict:
     return options
 
 
-def run(args) -> int:
-    from ..engines import EngineError
-
+def _split(text: str) -> list[float]:
     try:
-        split = [float(x) for x in args.split.split(",")]
+        split = [float(x) for x in text.split(",")]
+        split_sequences(1, split)
+    except ValueError:
+        raise OptionError(f"--split must be three non-negative fractions train,val,test, got {text!r}") from None
+    return split
+
+
+def run(args) -> int:
+    from ..cli import existing_file
+
+    if args.address is not None and args.engine != "ray":
+        raise OptionError("--address only applies to --engine ray")
+    quiet = args.quiet or args.no_progress
+    engine = dict(workers=args.workers, engine=args.engine, address=args.address, chunk=args.chunk,
+                  progress=not quiet)
+    if args.from_ is not None:
+        given = [flag for flag, v in (("--sequences", args.sequences), ("--frames", args.frames), ("--seed", args.seed),
+                                      ("--gap", args.gap), ("--split", args.split), ("--odometry", args.odometry),
+                                      ("--option", args.option), ("--no-lidar", args.no_lidar)) if v]
+        if given:
+            raise OptionError(f"{given[0]} does not apply with --from (the dataset's own arguments are used)")
+        meta = regenerate(existing_file(args.from_, "--from"), args.out, **engine)
+    else:
         options = _parse_options(args.option)
-        if args.odometry != "default":
+        if args.odometry is not None:
             options["odometry"] = args.odometry
-        if args.address is not None and args.engine != "ray":
-            raise ValueError("--address only applies to --engine ray")
-        meta = generate(args.out, scenario=args.scenario, sequences=args.sequences, frames=args.frames,
-                        seed=args.seed, workers=args.workers, lidar=not args.no_lidar, gap=args.gap,
-                        split=split, progress=not args.no_progress, engine=args.engine, address=args.address,
-                        chunk=args.chunk, **options)
-    except KeyboardInterrupt:
-        print("radsim generate: interrupted; the frames written so far are complete: run the same command "
-              "again to resume", file=sys.stderr)
-        return 130
-    except (ValueError, OSError, EngineError) as e:
-        print(f"radsim generate: {e}", file=sys.stderr)
-        return 2
+        if args.spec is not None:
+            existing_file(args.spec, "--spec")
+        split = _split(args.split) if args.split is not None else DEFAULT_SPLIT
+        resolve_spec(args.scenario, args.spec, args.frames or 200, False if args.no_lidar else None, options,
+                     option_name=lambda key: f"--option {key}" if key != "odometry" or args.odometry is None
+                     else "--odometry")  # every option checked before a folder is made
+        meta = generate(args.out, scenario=args.scenario, spec=args.spec, sequences=args.sequences or 1,
+                        frames=args.frames or 200, seed=args.seed or 0, lidar=False if args.no_lidar else None,
+                        gap=args.gap or 100, split=split, **engine, **options)
     n = sum(s["frames"] for s in meta["sequences"])
     print(f"wrote {n} frames in {len(meta['sequences'])} sequences to {args.out}")
     return 0
