@@ -61,7 +61,7 @@ from .world import SceneBuilder, Scenario
 
 SPEC_DIR = Path(__file__).with_name("specs")
 #: the presets, each a spec file ``specs/NAME.toml`` (``urban`` is the default everywhere)
-PRESET_NAMES = ("straight", "urban", "intersection")
+PRESET_NAMES = ("straight", "urban", "intersection", "campus", "old_town")
 EGO_PITCH_GAIN = 0.006  # rad per m/s^2: ~0.35 deg nose-down per 1 m/s^2 of braking (passenger car)
 EGO_ROLL_GAIN = 0.008  # rad per m/s^2 of lateral acceleration (outward roll)
 CLASSES = {"cars": "Car", "cyclists": "Cyclist", "pedestrians": "Pedestrian"}
@@ -78,7 +78,8 @@ _MISSING = object()
 class Key:
     """One key of a spec table. ``kind``: ``number`` / ``integer`` / ``bool`` (a value: a constant, a
     range, a choice or an expression), ``road`` (a road's name or an expression giving one),
-    ``text`` (a plain string), ``point`` ([x, y] values), ``list:TABLE`` (a list of tables),
+    ``text`` (a plain string), ``word`` (one of ``allowed``, or an expression giving one: ``"choice('left',
+    'right')"``), ``point`` ([x, y] values), ``list:TABLE`` (a list of tables),
     ``intervals`` ([[a, b], ...]), ``values`` (named values), ``table`` (its own keys),
     ``named`` (tables by name), ``config`` (a radsim Config's fields). ``group``: keys of which at
     most one may be given (units: ``speed_kmh`` or ``speed_mps``)."""
@@ -123,7 +124,7 @@ CHANGE_KEYS = _keys(
 SQUARE_KEYS = _keys(
     Key("from_m", "number", _MISSING, "m", "", "station where the square starts"),
     Key("to_m", "number", _MISSING, "m", "", "station where it ends"),
-    Key("side", "text", "both", "", "both | left | right", "which side of the street"),
+    Key("side", "word", "both", "", "both | left | right", "which side of the street"),
     Key("depth_m", "number", 30.0, "m", "> 2", "how far it reaches back from the sidewalk"),
 )
 ROUTE_KEYS = _keys(
@@ -143,9 +144,9 @@ ROAD_KEYS = _keys(
     Key("parked", "number", 0.5, "", "[0, 1]", "share of the parking slots taken (streetscape.parked_fraction, "
         "when set, wins)"),
     Key("guard_rail", "bool", False, "", "", "a 40 m railing along the right curb somewhere (a strong reflector)"),
-    Key("buildings", "text", "both", "", "both | left | right | none", "the sides with facades (an open side: a "
+    Key("buildings", "word", "both", "", "both | left | right | none", "the sides with facades (an open side: a "
         "park, a field, water)"),
-    Key("canal", "text", "none", "", "none | left | right", "a canal on this side: a quay with a railing, the "
+    Key("canal", "word", "none", "", "none | left | right", "a canal on this side: a quay with a railing, the "
         "water, the far bank and its buildings"),
     Key("canal_width_m", "number", 20.0, "m", "> 0", "width of the water"),
     Key("squares", "list:square", [], "", "", "open paved squares beside the sidewalk (from_m, to_m, side, depth_m)"),
@@ -517,6 +518,11 @@ class _Checker:
             elif not value.isidentifier():
                 for e in check_value(value, path, self.names | self.roads, (str,)):
                     self.errors.append(e)
+        elif kind == "word":
+            if not isinstance(value, str):
+                self.fail(path, f"{must(key.allowed)} (or an expression giving one), got {value!r}")
+            elif not allowed_ok(key.allowed, value):
+                self.errors += check_value(value, path, self.names, (str,))
         elif kind == "text":
             if not isinstance(value, str):
                 self.fail(path, f"must be a string, got {type(value).__name__} {value!r}")
@@ -931,6 +937,13 @@ class _Build:
             return float(self.ctx.call("choice", options, path, repr(value)))
         return math.radians(self.ev(value, path, Key("a", "number")))
 
+    def word(self, value, path: str, key: Key) -> str:
+        """A ``word`` key: one of its allowed values, or an expression giving one."""
+        v = value if allowed_ok(key.allowed, value) else evaluate(value, self.ctx, path)
+        if not allowed_ok(key.allowed, v):
+            raise ConfigError(path, f"{must(key.allowed)}, got {v!r}")
+        return v
+
     def road_of(self, value, path: str, ctx: Context) -> str:
         name = value if value in self.ctx.routes else evaluate(value, ctx, path)
         if name not in self.ctx.routes:
@@ -983,15 +996,17 @@ class _Build:
         for i, sq in enumerate(road["squares"]):
             p = f"{path}.squares[{i}]"
             squares.append((self.ev(sq["from_m"], f"{p}.from_m", SQUARE_KEYS["from_m"]),
-                            self.ev(sq["to_m"], f"{p}.to_m", SQUARE_KEYS["to_m"]), _SIDES[sq["side"]],
+                            self.ev(sq["to_m"], f"{p}.to_m", SQUARE_KEYS["to_m"]),
+                            _SIDES[self.word(sq["side"], f"{p}.side", SQUARE_KEYS["side"])],
                             self.ev(sq["depth_m"], f"{p}.depth_m", SQUARE_KEYS["depth_m"])))
+        buildings = _SIDES[self.word(road["buildings"], f"{path}.buildings", ROAD_KEYS["buildings"])]
         canal = None
-        if road["canal"] != "none":
-            canal = (_SIDES[road["canal"]][0], self.ev(road["canal_width_m"], f"{path}.canal_width_m",
-                                                       ROAD_KEYS["canal_width_m"]))
+        side = self.word(road["canal"], f"{path}.canal", ROAD_KEYS["canal"])
+        if side != "none":
+            canal = (_SIDES[side][0], self.ev(road["canal_width_m"], f"{path}.canal_width_m",
+                                              ROAD_KEYS["canal_width_m"]))
         build_street(self.b, self.rng, route, s0, s1, self.layout, gaps=gaps, parked_density=parked, guard_rail=guard,
-                     scape=self.scape, extra_rng=self.extra, buildings=_SIDES[road["buildings"]], canal=canal,
-                     squares=squares)
+                     scape=self.scape, extra_rng=self.extra, buildings=buildings, canal=canal, squares=squares)
 
     def pose(self, item: dict, path: str, keys) -> np.ndarray:
         """World pose of an object or mesh: on a road (station, offset, yaw relative to the road) or
