@@ -26,13 +26,14 @@ as the code it replaced:
    ``guard_rail``, then the street's own draws: facades, poles, trees, bollards, parked cars,
    racks, one side after the other), then the road as a reflector;
 4. ``objects`` and static ``meshes``, in order;
-5. the ego: ``ego.values``, then its keys in the order of :data:`EGO_KEYS`;
+5. the ego: ``ego.values``, then its keys in the order of :data:`EGO_KEYS`; moving ``meshes``;
 6. the actors: ``actors.count``, ``actors.values``, then the groups: cars, cyclists, pedestrians,
    each class's own group first, then its named groups in order; per actor the keys in the order
    of its class's table (:data:`GROUP_KEYS`). Groups with a ``share`` are one mixture of
    ``actors.count`` actors: per actor one draw picks the group (the first share group's place in
    the order). An actor that would come within 0.3 m of the ego or of another actor is drawn
-   again, up to 8 times, then left out (``Scenario.left_out`` counts them); moving meshes last.
+   again, up to 8 times, then left out (``Scenario.left_out`` counts them). Moving meshes are
+   placed before the actors (after the ego), so that the actors make way for them.
 """
 from __future__ import annotations
 
@@ -473,7 +474,8 @@ class _Checker:
                 self.names |= set(table)
         for keys in GROUP_KEYS.values():
             self.names |= set(keys)
-        self.roads = set(data["roads"]) if isinstance(data.get("roads"), dict) else set()
+        roads = data.get("roads", SCENARIO_KEYS["roads"].default)  # none given: the default street
+        self.roads = set(roads) if isinstance(roads, dict) else set()
         if isinstance(_get(data, "ego", "route"), dict):
             self.roads.add("ego")
 
@@ -618,13 +620,15 @@ def config_problems(cls, data, path: str) -> list[ConfigError]:
     base = {k: v for k, v in data.items() if k == "preset"}
     fields = {k: none_values(v) for k, v in data.items() if k != "preset"}
 
-    def attempt(values) -> ConfigError | None:
+    def attempt(values, field: str | None = None) -> ConfigError | None:
         try:
             cls.from_dict({**base, **values}, path)
         except ConfigError as e:
             return e
-        except (TypeError, ValueError) as e:  # a value of the wrong type reaching a check
-            return ConfigError(path, f"has a value of the wrong type ({e})")
+        except (TypeError, ValueError):  # a value of the wrong type reaching a check
+            if field is None:
+                return ConfigError(path, "has a value of the wrong type")
+            return ConfigError(_join(path, field), f"has the wrong type: {values[field]!r}")
         return None
 
     if attempt(fields) is None:
@@ -635,7 +639,7 @@ def config_problems(cls, data, path: str) -> list[ConfigError]:
         if e is not None:
             return [e]
     for name, value in fields.items():
-        e = attempt({name: value})
+        e = attempt({name: value}, name)
         if e is not None:
             errors[name] = e
     good = {k: v for k, v in fields.items() if k not in errors}
@@ -654,8 +658,8 @@ def none_values(value):
     """TOML has no null: the string ``"none"`` stands for None (``max_reports = "none"``)."""
     if isinstance(value, str) and value.lower() == "none":
         return None
-    if isinstance(value, dict):
-        return {k: none_values(v) for k, v in value.items()}
+    if isinstance(value, dict):  # a preset named "none" (odometry) stays a name
+        return {k: v if k == "preset" else none_values(v) for k, v in value.items()}
     return value
 
 
@@ -815,8 +819,7 @@ def resolve(data: dict) -> dict:
         table = {}
         for group, g in _class_groups(actors[cls]):
             behaviour = g.get("behaviour", next(iter(BEHAVIOURS[cls])))
-            r = _resolve_table(g, GROUP_KEYS[cls], BEHAVIOURS[cls][behaviour])
-            r["behaviour"] = behaviour
+            r = _resolve_table({**g, "behaviour": behaviour}, GROUP_KEYS[cls], BEHAVIOURS[cls][behaviour])
             r["changes"] = [_resolve_table(c, CHANGE_KEYS) for c in r["changes"]]
             if group is None:
                 table = {**r, **table}
@@ -975,9 +978,9 @@ class _Build:
                 self.mesh(mesh, f"{R}meshes.{name}")
         ego = self.ego(d["ego"], _join(self.root, "ego"))
         self.b.avoid(ego, self.duration)
-        self.actors(d["actors"], _join(self.root, "actors"))
-        for name, mesh in moving:
+        for name, mesh in moving:  # before the actors, which make way for them
             self.mesh(mesh, f"{R}meshes.{name}")
+        self.actors(d["actors"], _join(self.root, "actors"))
         scenario = self.b.build(d["name"], self.seed, self.duration, ego)
         scenario.left_out = dict(self.left_out)
         return scenario

@@ -24,6 +24,7 @@ frames are not part of a spec: they say which realisations of it to simulate
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import tomllib
 from pathlib import Path
@@ -274,7 +275,12 @@ def _rig(value, problems: list):
     if not isinstance(value, dict):
         problems.append(ConfigError("rig", f"must be a table, got {type(value).__name__}"))
         return None
-    fields = {k: v for k, v in value.items() if k not in SENSORS}
+    known = ("preset",) + tuple(f.name for f in dataclasses.fields(SensorRig))
+    for k in value:
+        if k not in SENSORS and k not in known:
+            problems.append(ConfigError(f"rig.{k}", f"unknown key; allowed: {', '.join(SENSORS)} (mountings), "
+                                                    f"{', '.join(known)}"))
+    fields = {k: v for k, v in value.items() if k in known}
     mountings = {k: v for k, v in value.items() if k in SENSORS}
     n = len(problems)
     for sensor, m in mountings.items():
