@@ -283,6 +283,32 @@ def test_spec_check_prints_every_problem_one_line_each(tmp_path, capsys):
                                               "intersection, campus, old_town) nor a spec file (.toml, .json)")
 
 
+SPEC_CLI_CASES = [
+    ("score-ego --spec {tmp}/nope.toml --out {tmp}/s", "radsim score-ego: --spec {tmp}/nope.toml: no such file"),
+    ("score-accumulation --spec {bad} --out {tmp}/s", "radsim score-accumulation: {bad}: radar.az_fov_deg: must be > 0"),
+    ("score-ego --spec {bad} --scenario urban --out {tmp}/s", "radsim score-ego: --scenario: not allowed with argument --spec"),
+    ("demo --spec {bad} --out {tmp}/d", "radsim demo: {bad}: radar.az_fov_deg: must be > 0, got -3"),
+    ("demo --spec {tmp}/nope.json --out {tmp}/d", "radsim demo: --spec {tmp}/nope.json: no such file"),
+    ("fidelity --real {tmp} --spec {bad} --out {tmp}/f", "radsim fidelity: {bad}: radar.az_fov_deg: must be > 0"),
+    ("spec check {tmp}/nope.toml", "radsim spec: spec check {tmp}/nope.toml: no such file"),
+    ("spec show urban straight", "radsim spec: spec show takes one preset or file"),
+    ("spec check {bad} --resolved", "radsim spec: --resolved applies to spec show only"),
+    ("generate --out {tmp}/g --spec {bad}", "radsim generate: {bad}: radar.az_fov_deg: must be > 0, got -3"),
+]
+
+
+@pytest.mark.parametrize("argv,line", SPEC_CLI_CASES, ids=[c[0].split(" --out")[0] for c in SPEC_CLI_CASES])
+def test_a_bad_spec_on_any_command_is_one_line_and_writes_nothing(argv, line, tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[radar]\naz_fov_deg = -3.0\n")
+    before = sorted(tmp_path.rglob("*"))
+    assert cli_main(argv.format(tmp=tmp_path, bad=bad).split()) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(line.format(tmp=tmp_path, bad=bad)), err
+    assert "Traceback" not in err and sorted(tmp_path.rglob("*")) == before
+
+
 # --- meshes --------------------------------------------------------------------------------------
 def test_an_imported_mesh_is_hit_by_rays_on_its_surface(tmp_path):
     import trimesh

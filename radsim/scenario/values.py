@@ -107,8 +107,20 @@ class Context:
 
 
 # --- expressions ------------------------------------------------------------------------------
+_PARSED: dict[str, ast.Expression] = {}  # expressions are evaluated per actor and per try: parse each once
+
+
 def parse(text: str, key: str) -> ast.Expression:
     """The syntax tree of an expression, or ConfigError naming ``key`` (only the safe subset)."""
+    tree = _PARSED.get(text)
+    if tree is None:
+        tree = _parse(text, key)
+        if len(_PARSED) < 10_000:
+            _PARSED[text] = tree
+    return tree
+
+
+def _parse(text: str, key: str) -> ast.Expression:
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as e:
