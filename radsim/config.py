@@ -42,6 +42,16 @@ class ConfigError(ValueError):
         return ConfigError(f"{prefix}.{self.key}" if self.key else prefix, self.problem)
 
 
+def unknown_key(name: str, allowed) -> str:
+    """The problem of a key no table has: the keys it takes, and the nearest to a misspelling."""
+    import difflib
+
+    allowed = list(allowed)
+    near = difflib.get_close_matches(str(name), allowed, n=1, cutoff=0.6)
+    hint = f"; did you mean {near[0]}?" if near else ""
+    return f"unknown key; allowed: {', '.join(allowed)}{hint}"
+
+
 def require(ok: bool, key: str, problem: str) -> None:
     """Raise :class:`ConfigError` ``key: problem`` unless ``ok``."""
     if not ok:
@@ -171,7 +181,7 @@ class Config:
         names = {f.name: f for f in dataclasses.fields(cls) if f.init}
         unknown = [k for k in values if k not in names]
         if unknown:
-            raise ConfigError(_join(path, unknown[0]), f"unknown key; allowed: {', '.join(names)}")
+            raise ConfigError(_join(path, unknown[0]), unknown_key(unknown[0], names))
         kwargs = {k: cls._field_from_plain(k, v, _join(path, k)) for k, v in values.items()}
         try:
             return cls(**kwargs)

@@ -217,6 +217,9 @@ BAD = [
     ({"scenario": {"roads": {}}}, "scenario.roads", "needs at least one road"),
     ({"scenario": {"ego": {"lane": 0.5}}}, "scenario.ego.lane", "must be a whole number, got 0.5"),
     ({"scenario": {"ego": {"speeed_kmh": 3}}}, "scenario.ego.speeed_kmh", "unknown key; allowed: road, route"),
+    ({"scenario": {"streetscape": {"pole_spacing": 9}}}, "scenario.streetscape.pole_spacing",
+     "did you mean pole_spacing_m?"),
+    ({"scenario": {"ego": {"speeed_kmh": 3}}}, "scenario.ego.speeed_kmh", "did you mean speed_kmh?"),
     ({"scenario": {"ego": {"changes": [{"start_s": 1, "speed_kmh": 5}]}}}, "scenario.ego.changes[0].duration_s",
      "missing (duration_s)"),
     ({"scenario": {"values": {"2fast": 3}}}, "scenario.values.2fast", "a value's name must be a Python identifier"),
@@ -224,9 +227,12 @@ BAD = [
     ({"scenario": {"streetscape": {"setback_m": [3, 1]}}}, "scenario.streetscape.setback_m", "must be (low, high)"),
     ({"scenario": {"meshes": {"m": {"file": "nope.obj"}}}}, "scenario.meshes.m.file", "no such file"),
     ({"scenario": {"objects": {"o": {"kind": "statue"}}}}, "scenario.objects.o.kind", "must be one of pole, tree"),
+    ({"rig": {"radar": {"yaw": 45}}}, "rig.radar.yaw", "allowed: x, y, z, roll_deg, pitch_deg, yaw_deg; did you mean "
+     "yaw_deg?"),
     ({"rig": {"radar": {"yaw_deg": "left"}}}, "rig.radar.yaw_deg", "must be a finite number, got 'left'"),
     ({"rig": {"sonar": {"x": 1}}}, "rig.sonar", "unknown key; allowed: radar, lidar, camera (mountings), preset"),
     ({"radar": {"az_fov_deg": -30}}, "radar.az_fov_deg", "must be > 0, got -30"),
+    ({"radar": {"az_fov_degs": 30}}, "radar.az_fov_degs", "; did you mean az_fov_deg?"),  # a misspelling
     ({"radar": {"preset": "fancy"}}, "radar.preset", "unknown preset 'fancy'; choose from vod, ideal"),
     ({"radar": {"materials": {"wood": {"diffuse_db": 0}}}}, "radar.materials.wood", "unknown material 'wood'"),
     ({"radar": {"max_reports": "lots"}}, "radar.max_reports", ""),

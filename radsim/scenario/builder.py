@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, plain
+from ..config import ConfigError, plain, unknown_key
 from ..geometry import T_from_xyz_rpy
 from ..sensors.returns import Material
 from ..specs.errors import SpecError
@@ -488,7 +488,7 @@ class _Checker:
             return
         for name in data:
             if name not in keys:
-                self.fail(_join(path, name), f"unknown key; allowed: {', '.join(keys)}")
+                self.fail(_join(path, name), unknown_key(name, keys))
         for group, members in GROUPS.items():
             given = [m for m in members if m in data and m in keys]
             if len(given) > 1:
