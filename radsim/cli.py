@@ -20,6 +20,7 @@ COMMANDS = {
     "train-detector": ("accumulate.detection.cli_train", "train PointPillars on radar point clouds"),
     "detect": ("accumulate.detection.cli_detect", "run a trained detector and write KITTI/VoD predictions"),
     "evaluate-detections": ("accumulate.detection.cli_evaluate", "VoD-protocol 3D/BEV AP of prediction files"),
+    "train-accumulator": ("accumulate.pcac.cli", "train the PCAc-style learned accumulator (EM-PCAc, Dyn-PCAc)"),
 }
 
 
