@@ -408,6 +408,7 @@ CORRECTORS = {
     "dyn-vrr": RadialVelocityCorrector,
     "dyn-vkf": DopplerTrackCorrector,
     "dyn-oracle": OracleCorrector,
+    "dyn-pcac": __import__("accumulate.pcac", fromlist=["dyn_pcac"]).dyn_pcac,  # lazy: torch loads when built
 }
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from accumulate.dynamic import CORRECTORS
 from radsim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,7 +22,7 @@ def test_score_accumulation_cli(tmp_path, capsys):
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "accumulation_results.csv")))
     assert REQUIRED <= set(rows[0])
-    assert len(rows) == 2 * 5 * 2
+    assert len(rows) == 2 * len(CORRECTORS) * 2
     best = next(r for r in rows if r["ego"] == "em-oracle" and r["dyn"] == "dyn-oracle" and r["scans"] == "3")
     assert float(best["static_err_median_m"]) < 1e-6 and float(best["dynamic_err_median_m"]) < 1e-6
     assert "| em-oracle | dyn-oracle | 3 |" in capsys.readouterr().out

@@ -51,6 +51,7 @@ ESTIMATORS = {
     "em-so": StaticObjectEgo,
     "em-kf": KalmanEgo,
     "em-oracle": OracleEgo,
+    "em-pcac": __import__("accumulate.pcac", fromlist=["em_pcac"]).em_pcac,  # lazy: torch loads when built
 }
 
 NEEDS_LIDAR = ("em-g-lidar", "em-mg-lidar")

@@ -12,6 +12,7 @@ naming the file, which the command-line tools print as it is.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,18 +83,39 @@ class WindowResult:
         return self.probs.argmax(1)
 
 
-class PcacRunner:
-    """A loaded model and its test-time pipeline (see the module docstring)."""
+@contextmanager
+def torch_threads(n: int | None):
+    """Run with ``n`` torch threads (None: as set), restoring the previous count afterwards."""
+    before = torch.get_num_threads()
+    if n is not None and n != before:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
-    def __init__(self, checkpoint=None):
+
+class PcacRunner:
+    """A loaded model and its test-time pipeline (see the module docstring).
+
+    ``threads``: torch threads during inference (default 1). A window is a few thousand points:
+    more threads do not help, and on a loaded 2-core machine two threads made a frame 10-20x slower
+    (1-3 s instead of 20-140 ms, measured), as OpenMP workers wait for each other."""
+
+    def __init__(self, checkpoint=None, threads: int | None = 1):
         self.checkpoint = Path(DEFAULT_CHECKPOINT if checkpoint is None else checkpoint)
         self.model, self.meta = load_checkpoint(self.checkpoint)
         self.cfg: PcacConfig = self.model.cfg
+        self.threads = threads
 
-    @torch.no_grad()
     def encode(self, inputs: WindowInputs) -> list[dict]:
         """Part 1 per scan of ``inputs``: a list (newest first) of ``{name: (n_s, ...) tensor}``.
         Streaming callers keep these, so a scan is encoded once, not once per window it is in."""
+        with torch_threads(self.threads), torch.no_grad():
+            return self._encode(inputs)
+
+    def _encode(self, inputs: WindowInputs) -> list[dict]:
         batch = collate([inputs])
         enc = self.model.encode(batch)
         n = batch["mask"][0].sum(-1).tolist()
@@ -110,19 +132,25 @@ class PcacRunner:
             out[k] = full
         return out
 
-    @torch.no_grad()
     def ego(self, inputs: WindowInputs, encoded: list[dict] | None = None) -> dict:
         """The ego head only (encoder + Doppler + matching): ``T_ref_scan``, ``tau``, ``velocity``.
         ``encoded``: :meth:`encode`'s output for these scans, when known."""
+        with torch_threads(self.threads), torch.no_grad():
+            return self._ego(inputs, encoded)
+
+    def _ego(self, inputs: WindowInputs, encoded: list[dict] | None) -> dict:
         batch = collate([inputs])
         out = self.model.ego_only(batch, None if encoded is None else self._pad(encoded, batch))
         return {"T_ref_scan": out["T_ref_scan"][0].double().numpy(), "tau": out["tau"][0].double().numpy(),
                 "velocity": out["velocity"][0].double().numpy() if "velocity" in out else None}
 
-    @torch.no_grad()
     def run(self, inputs: WindowInputs, compensate: str = "model", encoded: list[dict] | None = None) -> WindowResult:
         """The whole pipeline; ``compensate="given"`` uses ``inputs.T_given`` for the ego-compensation.
         ``encoded``: :meth:`encode`'s output for these scans, when known."""
+        with torch_threads(self.threads), torch.no_grad():
+            return self._run(inputs, compensate, encoded)
+
+    def _run(self, inputs: WindowInputs, compensate: str, encoded: list[dict] | None) -> WindowResult:
         if compensate not in ("model", "given"):
             raise ValueError(f"compensate must be 'model' or 'given', got {compensate!r}")
         if compensate == "given" and inputs.T_given is None:

@@ -57,14 +57,14 @@ class PcacEgo(EgoEstimator):
     """``em-pcac``: ``T_cur_prev`` from the model's ego head (Doppler twist x fitted interval, or
     planar Kabsch without Doppler) over a window of the last scans. Options: ``checkpoint``,
     ``window`` (scans, default the checkpoint's), ``doppler=False`` for the shipped geometry-only
-    checkpoint."""
+    checkpoint, ``threads`` (torch threads during inference, default 1)."""
 
     name = "em-pcac"
 
-    def __init__(self, checkpoint=None, window: int | None = None, doppler: bool = True):
+    def __init__(self, checkpoint=None, window: int | None = None, doppler: bool = True, threads: int | None = 1):
         if checkpoint is None and not doppler:
             checkpoint = NO_DOPPLER_CHECKPOINT
-        self.runner = PcacRunner(checkpoint)
+        self.runner = PcacRunner(checkpoint, threads)
         self.window = _Window(int(window or self.runner.cfg.scans), self.runner)
         super().__init__()
 
@@ -87,16 +87,17 @@ class PcacEgo(EgoEstimator):
 class PcacCorrector(Corrector):
     """``dyn-pcac``: segmentation, test-time instances and a constant twist per instance (see the
     module docstring). Options: ``checkpoint``, ``compensate`` ("given" or "model"), ``window``,
-    ``doppler=False`` for the shipped geometry-only checkpoint."""
+    ``doppler=False`` for the shipped geometry-only checkpoint, ``threads`` (default 1)."""
 
     name = "dyn-pcac"
 
-    def __init__(self, checkpoint=None, compensate: str = "given", window: int | None = None, doppler: bool = True):
+    def __init__(self, checkpoint=None, compensate: str = "given", window: int | None = None, doppler: bool = True,
+                 threads: int | None = 1):
         if compensate not in ("given", "model"):
             raise ValueError(f"dyn-pcac: compensate must be 'given' or 'model', got {compensate!r}")
         if checkpoint is None and not doppler:
             checkpoint = NO_DOPPLER_CHECKPOINT
-        self.runner = PcacRunner(checkpoint)
+        self.runner = PcacRunner(checkpoint, threads)
         self.compensate = compensate
         self.window = _Window(int(window or self.runner.cfg.scans), self.runner)
 
