@@ -188,7 +188,7 @@ def encoder_choice(frames, runs: int) -> dict:
     """Forward and forward+backward ms of the two encoders on the same 5-scan window."""
     from accumulate.pcac.config import PcacConfig
     from accumulate.pcac.data import collate, window_inputs
-    from accumulate.pcac.model import ScanEncoder
+    from accumulate.pcac.model import ScanEncoder, knn
 
     obs = [f.observation for f in frames[10:15]][::-1]
     b = collate([window_inputs(obs)])
@@ -209,6 +209,18 @@ def encoder_choice(frames, runs: int) -> dict:
             both.append(1e3 * (time.perf_counter() - t0))
         out[name] = {"forward_ms": statistics.median(fwd), "train_ms": statistics.median(both)}
     out["points"] = int(mask.sum())
+    # neighbour indices over the whole window (the spatio-temporal module's graph): torch or scipy
+    xyz = pts[..., :3][mask][None]
+    one = torch.ones(1, xyz.shape[1], dtype=torch.bool)
+    t_torch, t_tree = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        torch.topk(torch.cdist(xyz, xyz), cfg.st_k, dim=-1, largest=False)
+        t_torch.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        knn(xyz, one, cfg.st_k)
+        t_tree.append(1e3 * (time.perf_counter() - t0))
+    out["knn_torch_ms"], out["knn_tree_ms"] = statistics.median(t_torch), statistics.median(t_tree)
     return out
 
 
@@ -243,7 +255,7 @@ def picture_synthetic(seqs, path: Path) -> None:
     from accumulate.pcac.targets import window_targets
 
     frames = seqs[0]
-    j = 40
+    j = min(40, len(frames) - 1)
     win = [frames[j - s] for s in range(5)]
     inputs = window_inputs([f.observation for f in win])
     res, tg = PcacRunner().run(inputs), window_targets(win)
@@ -302,13 +314,16 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS / "pcac.md")
     ap.add_argument("--speed-runs", type=int, default=5)
     ap.add_argument("--no-tables", action="store_true", help="speed, metrics and pictures only")
+    ap.add_argument("--frames", type=int, default=None, help=f"frames per sequence (default {pt.CONFIG['frames']}; "
+                    "fewer for a quick check, not for the results)")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     from accumulate.pcac.inference import DEFAULT_CHECKPOINT, load_checkpoint
 
     _, meta = load_checkpoint(DEFAULT_CHECKPOINT)
     config = {**pt.CONFIG, "ego_methods": pt.CONFIG["ego_methods"] + ["em-pcac"],
-              "table3_dyn": pt.CONFIG["table3_dyn"] + ["dyn-pcac"], "table3_ego": ["em-p", "em-pcac", "em-oracle"]}
+              "table3_dyn": pt.CONFIG["table3_dyn"] + ["dyn-pcac"], "table3_ego": ["em-p", "em-pcac", "em-oracle"],
+              **({"frames": args.frames} if args.frames else {})}
     mach = {"cpu": cpu_model(), "load": load_average()}
     t0 = time.perf_counter()
     seqs, info = pt.simulate(config)
@@ -376,7 +391,9 @@ def render(config, info, mach, timing, meta, t1, t3, metrics, sp, enc, vod) -> s
           f"{enc['edge']['forward_ms']:.1f} ms forward / {enc['edge']['train_ms']:.1f} ms forward + backward; a "
           f"coarse BEV grid (0.4 m cells, 128 x 128, the same width) {enc['bev']['forward_ms']:.1f} / "
           f"{enc['bev']['train_ms']:.1f} ms. Radar gives ~300 points a scan: a grid is > 99 % empty and its "
-          "convolutions cost the same whatever the points, the k-NN graph scales with them.", ""]
+          "convolutions cost the same whatever the points, the k-NN graph scales with them. Neighbour "
+          f"indices over the window's {enc['points']} points: `torch.cdist` + `topk` {enc['knn_torch_ms']:.1f} ms, "
+          f"scipy's k-d tree {enc['knn_tree_ms']:.1f} ms (the model uses the tree; indices carry no gradient).", ""]
     p += ["## Pictures", "",
           "![synthetic](pcac_segmentation_synthetic.png)", "",
           "A benchmark frame (5 scans): truth, the predicted classes and the cloud after the per-instance motion.", ""]

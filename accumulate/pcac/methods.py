@@ -1,8 +1,8 @@
 """``em-pcac`` (an ego-motion estimator) and ``dyn-pcac`` (a dynamic corrector) on a trained model.
 
-Both keep the last ``window`` observations of the current sequence (default: the scans the
-checkpoint was trained with) and run the model on them, newest first, once per new scan; both
-read observations only. ``checkpoint=`` names a checkpoint (``RUN/best.pt`` of
+Both keep the last observations of the current sequence (em-pcac two, dyn-pcac ``window``,
+default the scans the checkpoint was trained with) and run the model on them, newest first, once
+per new scan, each scan encoded once; both read observations only. ``checkpoint=`` names a checkpoint (``RUN/best.pt`` of
 ``radsim train-accumulator``, or an exported one); the default is the one shipped in
 ``accumulate/pcac/checkpoints/``. A bad or missing checkpoint raises one line naming the file.
 
@@ -55,17 +55,19 @@ class _Window:
 
 class PcacEgo(EgoEstimator):
     """``em-pcac``: ``T_cur_prev`` from the model's ego head (Doppler twist x fitted interval, or
-    planar Kabsch without Doppler) over a window of the last scans. Options: ``checkpoint``,
-    ``window`` (scans, default the checkpoint's), ``doppler=False`` for the shipped geometry-only
-    checkpoint, ``threads`` (torch threads during inference, default 1)."""
+    planar Kabsch without Doppler). The head registers every past scan to the newest on its own,
+    so the previous scan's motion needs those two scans only: the window is 2 (the same
+    ``T_ref_scan[1]`` a 5-scan window gives, at a quarter of the matching). Options:
+    ``checkpoint``, ``doppler=False`` for the shipped geometry-only checkpoint, ``threads`` (torch
+    threads during inference, default 1)."""
 
     name = "em-pcac"
 
-    def __init__(self, checkpoint=None, window: int | None = None, doppler: bool = True, threads: int | None = 1):
+    def __init__(self, checkpoint=None, doppler: bool = True, threads: int | None = 1):
         if checkpoint is None and not doppler:
             checkpoint = NO_DOPPLER_CHECKPOINT
         self.runner = PcacRunner(checkpoint, threads)
-        self.window = _Window(int(window or self.runner.cfg.scans), self.runner)
+        self.window = _Window(2, self.runner)
         super().__init__()
 
     def reset(self) -> None:

@@ -230,12 +230,15 @@ class EgoHead(nn.Module):
         omega_vehicle = torch.stack([torch.zeros_like(w), torch.zeros_like(w), w], -1)
         return omega_vehicle @ self.R_ego_radar  # R^T omega
 
-    def match(self, q, p0, desc_k, desc_0, mask_k, mask_0, sigma):
+    def similarity(self, desc_k, desc_0):
+        """(B, n, m) descriptor term of the matching logits (fixed over the kernel schedule)."""
+        return self.desc_gain * (desc_k @ desc_0.transpose(1, 2))
+
+    def match(self, q, p0, sim, mask_k, mask_0, sigma):
         """Soft matches of q (B, n, 3) to p0 (B, m, 3): (B, n, m)."""
         scale = torch.tensor([sigma, sigma, self.cfg.match_sigma_z]) * math.sqrt(2.0)
         d2 = torch.cdist(q / scale, p0 / scale) ** 2  # dxy^2 / (2 sigma^2) + dz^2 / (2 sigma_z^2)
-        logits = self.desc_gain * (desc_k @ desc_0.transpose(1, 2)) - d2
-        return sinkhorn(logits, mask_k, mask_0, self.slack, self.cfg.sinkhorn_iters)
+        return sinkhorn(sim - d2, mask_k, mask_0, self.slack, self.cfg.sinkhorn_iters)
 
     def forward(self, pts, mask, enc, tau0, tau_known):
         """Returns ``velocity`` (B, S, 3), ``omega`` (B, S, 3), ``tau`` (B, S), ``T_ref_scan`` (B, S, 4, 4)."""
@@ -287,8 +290,8 @@ class EgoHead(nn.Module):
         out["tau"] = torch.cat([torch.zeros(B, 1), tau.reshape(B, K)], 1)
         return out
 
-    def _soft_targets(self, q, p0, dk, d0, wk, w0, mk, m0, sigma):
-        P = self.match(q, p0, dk, d0, mk, m0, sigma)
+    def _soft_targets(self, q, p0, sim, wk, w0, mk, m0, sigma):
+        P = self.match(q, p0, sim, mk, m0, sigma)
         mass = P.sum(-1)
         tgt = (P @ p0) / mass.clamp_min(1e-6)[..., None]
         partner_w = (P @ w0[..., None])[..., 0] / mass.clamp_min(1e-6)
@@ -299,10 +302,10 @@ class EgoHead(nn.Module):
 
         Gauss-Newton on the xy residuals of soft-matched points, ``dq/dtau = -(v + w x q)``, with a
         weak pull towards the nominal interval (it only matters when the radar stands still)."""
-        tau = tau0
+        tau, sim = tau0, self.similarity(dk, d0)
         for sigma in self.cfg.sigmas:
             q = transform(motion_from_twist(w, v, tau), pk)
-            tgt, W = self._soft_targets(q, p0, dk, d0, wk, w0, mk, m0, sigma)
+            tgt, W = self._soft_targets(q, p0, sim, wk, w0, mk, m0, sigma)
             J = -(v[:, None, :] + torch.cross(w[:, None, :].expand_as(q), q, dim=-1))
             r = (q - tgt)[..., :2]
             J2 = J[..., :2]
@@ -315,10 +318,10 @@ class EgoHead(nn.Module):
     def register(self, pk, p0, dk, d0, wk, w0, mk, m0):
         """``T_ref_scan`` (B, 4, 4) by planar weighted Kabsch on soft matches, from the identity."""
         B = pk.shape[0]
-        T = torch.eye(4).expand(B, 4, 4)
+        T, sim = torch.eye(4).expand(B, 4, 4), self.similarity(dk, d0)
         for sigma in self.cfg.sigmas:
             q = transform(T, pk)
-            tgt, W = self._soft_targets(q, p0, dk, d0, wk, w0, mk, m0, sigma)
+            tgt, W = self._soft_targets(q, p0, sim, wk, w0, mk, m0, sigma)
             theta, t = weighted_procrustes_2d(q[..., :2], tgt[..., :2], W)
             T = planar_rigid(theta, t) @ T
         return T
@@ -411,24 +414,22 @@ class InstanceMotion(nn.Module):
         ridge = torch.diag(torch.tensor([1e-2, 1e-2, 1e-4, 1e-4]))
         A_geo = A + ridge
         b_geo = b + torch.cat([torch.zeros(K, 2), 1e-4 * mean_c], 1)
+        x = solve_spd(A_geo, b_geo)
         if not cfg.doppler:
-            x = solve_spd(A_geo, b_geo)
-            return x[:, :2], x[:, 2:], None
-        wd = w / cfg.doppler_sigma ** 2
-        x = None
+            return x[:, :2], x[:, 2:]
+        Hd = torch.cat([u, torch.zeros_like(u)], 1)  # (n, 4) Doppler rows
         for it in range(cfg.doppler_irls + 1):
-            if x is not None:
-                r = (u * x[inst, :2]).sum(-1) - vrc
-                wd = w / cfg.doppler_sigma ** 2 / (1.0 + (r / 0.3) ** 2)
-            Hd = torch.cat([u, torch.zeros_like(u)], 1)  # (n, 4)
+            wd = w / cfg.doppler_sigma ** 2
+            if it:  # Cauchy reweighting (0.3 m/s) against the last fit: wheels, ground returns in the cluster
+                wd = wd / (1.0 + (((u * x[inst, :2]).sum(-1) - vrc) / 0.3) ** 2)
             Ad = torch.zeros(K, 4, 4).index_add_(0, inst, wd[:, None, None] * Hd[:, :, None] * Hd[:, None, :])
             bd = torch.zeros(K, 4).index_add_(0, inst, (wd * vrc)[:, None] * Hd)
             x = solve_spd(A_geo + Ad, b_geo + bd)
-        return x[:, :2], x[:, 2:], wd * cfg.doppler_sigma ** 2
+        return x[:, :2], x[:, 2:]
 
     def forward(self, p, z, u, vrc, tau, scan, inst, w, vel_pred, K: int, S: int):
         """Corrected xy (n, 2) of instance points and per-instance (v (K, 2), omega (K,), v_init)."""
-        v0, c0, wd = self.init_velocity(p, u, vrc, tau, scan, inst, w, K, S)
+        v0, c0 = self.init_velocity(p, u, vrc, tau, scan, inst, w, K, S)
         rel = p - c0[inst] + v0[inst] * tau[:, None]  # where the point sits relative to the centre at t_ref
         f = [rel / 2.0, z[:, None] / 2.0, tau[:, None] / 0.5, w[:, None], vel_pred / 5.0, v0[inst] / 5.0,
              (v0[inst] * tau[:, None]) / 2.0, (vel_pred - v0[inst]).norm(dim=-1, keepdim=True) / 2.0]
