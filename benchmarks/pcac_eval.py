@@ -34,7 +34,7 @@ import paper_tables as pt  # noqa: E402
 from machine import cpu_model, load_average  # noqa: E402
 
 from accumulate.accumulation_metrics import point_errors  # noqa: E402
-from accumulate.accumulator import Accumulator, accumulate_sequence  # noqa: E402
+from accumulate.accumulator import Accumulator  # noqa: E402
 from accumulate.ego import make_estimator  # noqa: E402
 from accumulate.ego.score import BASELINE, markdown_table, score_methods  # noqa: E402
 from accumulate.scoring import score_accumulation  # noqa: E402
@@ -138,23 +138,31 @@ def model_metrics(seqs) -> list[dict]:
 # speed
 # --------------------------------------------------------------------------------------------
 def speed(frames, runs: int) -> dict:
-    """ms per frame (medians over runs) of the methods on one sequence; references in the same runs."""
+    """ms per frame (medians over runs) of the methods on one sequence, wall clock and this
+    process's CPU time (on a shared machine the wall clock also counts the other jobs' turns);
+    em-vrr, dyn-vkf and none are the references measured in the same runs."""
     obs = [f.observation for f in frames]
     motions = [e.T_cur_prev for e in make_estimator("em-p").estimate_sequence(obs)]
-    res = {k: [] for k in ("em-pcac", "em-vrr", "dyn-pcac", "dyn-vkf", "none")}
+    names = ("em-pcac", "em-vrr", "dyn-pcac", "dyn-vkf", "none")
+    wall, cpu = {k: [] for k in names}, {k: [] for k in names}
+
+    def timed(name, fn, n):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall[name].append(1e3 * (time.perf_counter() - t0) / n)
+        cpu[name].append(1e3 * (time.process_time() - c0) / n)
+
     est_pcac = make_estimator("em-pcac")
     for _ in range(runs):
         for name, est in (("em-pcac", est_pcac), ("em-vrr", make_estimator("em-vrr"))):
-            t0 = time.perf_counter()
-            est.estimate_sequence(obs)
-            res[name].append(1e3 * (time.perf_counter() - t0) / len(obs))
+            timed(name, lambda: est.estimate_sequence(obs), len(obs))
         for dyn in ("dyn-pcac", "dyn-vkf", "none"):
             acc = Accumulator(5, dyn)
-            t0 = time.perf_counter()
-            for f, T in zip(frames, motions):
-                acc.push(f, T)
-            res[dyn].append(1e3 * (time.perf_counter() - t0) / len(frames))
-    return {k: statistics.median(v) for k, v in res.items()}
+            timed(dyn, lambda: [acc.push(f, T) for f, T in zip(frames, motions)], len(frames))
+    out = {k: statistics.median(v) for k, v in wall.items()}
+    out.update({f"{k}_cpu": statistics.median(v) for k, v in cpu.items()})
+    out["load"] = load_average()
+    return out
 
 
 class BevEncoder(torch.nn.Module):
@@ -384,9 +392,12 @@ def render(config, info, mach, timing, meta, t1, t3, metrics, sp, enc, vod) -> s
           "error of the previous scan's motion (what em-pcac returns) and of its fitted interval.", "",
           fmt_rows(metrics, METRIC_COLUMNS), "",
           "## Speed (ms per frame, medians of runs on benchmark sequence 0, radar only)", "",
-          f"em-pcac {sp['em-pcac']:.1f} (em-vrr {sp['em-vrr']:.2f} in the same runs); accumulation with dyn-pcac "
-          f"{sp['dyn-pcac']:.1f} (dyn-vkf {sp['dyn-vkf']:.2f}, none {sp['none']:.2f}), the model included: a 5-scan "
-          "window per frame, each scan encoded once.", "",
+          "| method | wall ms / frame | CPU ms / frame |", "|---|---|---|",
+          *[f"| {k} | {sp[k]:.2f} | {sp[k + '_cpu']:.2f} |" for k in ("em-pcac", "em-vrr", "dyn-pcac", "dyn-vkf", "none")],
+          "",
+          f"1-min load average at the end: {sp['load']:.1f}. `dyn-pcac`, `dyn-vkf`, `none`: the whole accumulation "
+          "of 5 scans with em-p's motions, the model included for dyn-pcac (a 5-scan window per frame, each scan "
+          "encoded once); em-pcac runs on the last two scans.", "",
           f"Encoder choice (part 1, one 5-scan window, {enc['points']} points): k-NN edge convolutions "
           f"{enc['edge']['forward_ms']:.1f} ms forward / {enc['edge']['train_ms']:.1f} ms forward + backward; a "
           f"coarse BEV grid (0.4 m cells, 128 x 128, the same width) {enc['bev']['forward_ms']:.1f} / "

@@ -23,7 +23,7 @@ from accumulate.pcac.inference import (DEFAULT_CHECKPOINT, NO_DOPPLER_CHECKPOINT
 from accumulate.pcac.losses import pcac_loss  # noqa: E402
 from accumulate.pcac.metrics import match_instances  # noqa: E402
 from accumulate.pcac.model import EgoHead, PcacModel, doppler_velocity, sinkhorn  # noqa: E402
-from accumulate.pcac.targets import DYNAMIC_CLASS, collate_targets, window_targets  # noqa: E402
+from accumulate.pcac.targets import DYNAMIC_CLASS, collate_targets  # noqa: E402
 from accumulate.pcac.train import run_batch, train  # noqa: E402
 from accumulate.scoring import score_accumulation  # noqa: E402
 from radsim.simulator import Simulator  # noqa: E402
