@@ -128,7 +128,9 @@ def sinkhorn(logits: torch.Tensor, row_mask: torch.Tensor, col_mask: torch.Tenso
     valid = row_mask[:, :, None] & col_mask[:, None, :]
     L = logits.masked_fill(~valid, -BIG)
     top = L.amax(dim=(1, 2), keepdim=True).clamp_min(slack.detach())
-    K = torch.exp(L - top)  # scaled by exp(-top): the same plan, no overflow
+    # scaled by exp(-top): the same plan, no overflow. Floored at exp(-60): below ~exp(-87) float32
+    # results are subnormal, and subnormal arithmetic made this exp 100x slower on the CPU
+    K = torch.exp((L - top).clamp_min(-60.0)) * valid
     s = torch.exp(slack - top)  # (G, 1, 1)
     col = s.expand(G, n, 1)  # the slack column (one entry per row)
     row = s.expand(G, 1, m)  # the slack row (one entry per column)
