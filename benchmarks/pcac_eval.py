@@ -33,11 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_tables as pt  # noqa: E402
 from machine import cpu_model, load_average  # noqa: E402
 
-from accumulate.accumulation_metrics import point_errors  # noqa: E402
-from accumulate.accumulator import Accumulator  # noqa: E402
-from accumulate.ego import make_estimator  # noqa: E402
-from accumulate.ego.score import BASELINE, markdown_table, score_methods  # noqa: E402
-from accumulate.scoring import score_accumulation  # noqa: E402
+from accumulate import Accumulator, make_estimator  # noqa: E402
+from accumulate.evaluation.accumulation import score_accumulation  # noqa: E402
+from accumulate.evaluation.ego import BASELINE, score_methods  # noqa: E402
+from accumulate.evaluation.point_errors import point_errors  # noqa: E402
+from accumulate.reporting import markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -198,7 +198,8 @@ def encoder_choice(frames, runs: int) -> dict:
     from accumulate.pcac.data import collate, window_inputs
     from accumulate.pcac.model import ScanEncoder, knn
 
-    obs = [f.observation for f in frames[10:15]][::-1]
+    j = min(15, len(frames))  # frames 10-14 (the last five of a short --frames check)
+    obs = [f.observation for f in frames[j - 5:j]][::-1]
     b = collate([window_inputs(obs)])
     B, S, N, _ = b["points"].shape
     pts, mask, v = b["points"].reshape(B * S, N, 5), b["mask"].reshape(B * S, N), b["v_init"].reshape(B * S, 3)
@@ -415,8 +416,14 @@ def render(config, info, mach, timing, meta, t1, t3, metrics, sp, enc, vod) -> s
               "VoD's own `|v_r_compensated| > 0.5 m/s`, which the model does not read.", "",
               fmt_rows(vod, ("frame", "points", "static", "dynamic", "clutter", "vod_moving", "dynamic_and_moving")),
               ""]
+    p += ["## Targets of issue 16", ""]
     if t1 is not None and t3 is not None:
-        p += ["## Targets", ""] + [f"- {s}" for s in findings(t1, t3)]
+        p += [f"- {s}" for s in findings(t1, t3)]
+    ok = sp["dyn-pcac_cpu"] <= 30 and sp["em-pcac_cpu"] <= 30
+    p += [f"- inference <= 30 ms per 5-scan frame: dyn-pcac {sp['dyn-pcac_cpu']:.1f} ms CPU "
+          f"({sp['dyn-pcac']:.1f} ms wall at load {sp['load']:.1f}; the whole 5-scan accumulation), em-pcac "
+          f"{sp['em-pcac_cpu']:.1f} ms CPU: **{'met' if ok else 'missed'}** (CPU time of this process; the wall "
+          "clock on a shared machine also counts other jobs' turns)."]
     return "\n".join(p) + "\n"
 
 

@@ -1,6 +1,6 @@
 """Train the shipped PCAc checkpoints, in one reproducible command.
 
-    python benchmarks/train_pcac.py [--work DIR] [--epochs 24] [--sequences 12] [--frames 80]
+    python benchmarks/train_pcac.py [--work DIR] [--epochs 24 [24]] [--sequences 12] [--frames 80]
                                     [--variants default no-doppler] [--no-ship]
 
 1. generates the training data with ``radsim generate`` (``urban`` seed 1000, ``intersection`` seed
@@ -73,8 +73,9 @@ def generate(work: Path, sequences: int, frames: int) -> tuple[list[Path], float
     return roots, time.perf_counter() - t0
 
 
-def tune_clustering(best: Path, roots: list[Path]) -> tuple[dict, list[dict]]:
-    """Test-time clustering settings with the lowest mean motion error on the val windows."""
+def tune_clustering(best: Path, roots: list[Path], every: int = 1) -> tuple[dict, list[dict]]:
+    """Test-time clustering settings with the lowest mean motion error on the val windows (every
+    ``every``-th one: each setting reruns the model on every window)."""
     import numpy as np
 
     from accumulate.pcac.dataset import PcacWindows
@@ -82,6 +83,7 @@ def tune_clustering(best: Path, roots: list[Path]) -> tuple[dict, list[dict]]:
     from accumulate.pcac.metrics import PcacMetrics
 
     val = PcacWindows.from_trees(roots, "val", torch.load(best, weights_only=True)["config"]["scans"])
+    val = PcacWindows(val.samples[::every])
     runner = PcacRunner(best)
     rows = []
     if not len(val):
@@ -117,14 +119,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "radsim_pcac",
                     help="data and run folders (default: outside the repository, in the temporary folder)")
-    ap.add_argument("--epochs", type=int, default=24)
+    ap.add_argument("--epochs", type=int, nargs="+", default=[24],
+                    help="epochs, one value for every variant or one per variant (in --variants order)")
     ap.add_argument("--sequences", type=int, default=12, help="sequences per scenario")
     ap.add_argument("--frames", type=int, default=80, help="frames per sequence")
     ap.add_argument("--variants", nargs="+", default=list(SHIPPED), choices=list(SHIPPED))
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1: the 2 cores are shared)")
+    ap.add_argument("--tune-every", type=int, default=1,
+                    help="tune the clustering on every N-th val window (1: all; more: faster)")
     ap.add_argument("--no-ship", action="store_true", help="do not overwrite the shipped checkpoints")
     ap.add_argument("--out", type=Path, default=RESULTS / "pcac_training.md")
     args = ap.parse_args(argv)
+    if len(args.epochs) not in (1, len(args.variants)):
+        ap.error(f"--epochs: give one value or one per variant ({len(args.variants)}), got {len(args.epochs)}")
+    epochs = dict(zip(args.variants, args.epochs * len(args.variants) if len(args.epochs) == 1 else args.epochs))
     torch.set_num_threads(args.threads)
 
     from accumulate.pcac.inference import CHECKPOINTS
@@ -139,7 +147,8 @@ def main(argv=None) -> int:
         run = args.work / f"run_{variant}"
         t0 = time.perf_counter()
         up0 = uptime()
-        cmd = ["train-accumulator", "--data", *map(str, roots), "--out", str(run), "--epochs", str(args.epochs),
+        done_before = len(json.loads((run / "history.json").read_text())) if (run / "history.json").exists() else 0
+        cmd = ["train-accumulator", "--data", *map(str, roots), "--out", str(run), "--epochs", str(epochs[variant]),
                "--seed", str(TRAIN_SEED), "--threads", str(args.threads), "--resume", "--no-progress"]
         if variant == "no-doppler":
             cmd.append("--no-doppler")
@@ -147,7 +156,7 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - t0
         history = json.loads((run / "history.json").read_text())
         log(f"{variant}: tuning the test-time clustering on the val windows")
-        chosen, grid = tune_clustering(run / "best.pt", roots)
+        chosen, grid = tune_clustering(run / "best.pt", roots, args.tune_every)
         ck = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
         meta = {"command": "python benchmarks/train_pcac.py " + " ".join(argv or sys.argv[1:]),
                 "data_seeds": DATA_SEEDS, "sequences": args.sequences, "frames": args.frames, "split": SPLIT,
@@ -159,7 +168,7 @@ def main(argv=None) -> int:
         from accumulate.pcac.model import PcacModel
 
         results[variant] = {
-            "wall_s": wall, "uptime_start": up0, "uptime_end": uptime(), "history": history, "grid": grid,
+            "wall_s": wall, "done_before": done_before, "uptime_start": up0, "uptime_end": uptime(), "history": history, "grid": grid,
             "chosen": chosen, "best_epoch": ck["epoch"], "windows": ck["data"]["windows"],
             "parameters": count_parameters(PcacModel(PcacConfig.from_dict(ck["config"]))),
             "shipped": str(shipped.relative_to(ROOT)) if shipped else None,
@@ -172,7 +181,7 @@ def main(argv=None) -> int:
 
 def render(args, machine, roots, gen_s, results) -> str:
     parts = ["# PCAc training (shipped checkpoints)", "",
-             "Produced by `python benchmarks/train_pcac.py" + (f" --epochs {args.epochs}" if args.epochs != 24 else "")
+             "Produced by `python benchmarks/train_pcac.py" + "".join(f" {a}" for a in sys.argv[1:] if " " not in a)
              + "`; rerun after any change to the simulator (the data are regenerated by `radsim generate`).", "",
              "## Data", "",
              f"- `radsim generate --no-lidar --split {SPLIT}`: "
@@ -190,13 +199,19 @@ def render(args, machine, roots, gen_s, results) -> str:
         parts += [f"## Variant `{variant}`", "",
                   f"- {r['windows']} training windows, {r['parameters']} parameters, {len(h)} epochs; "
                   f"best epoch {r['best_epoch'] + 1} (lowest val loss).",
-                  f"- **wall time of the training: {r['wall_s'] / 60:.1f} min** "
-                  f"(sum of epochs {sum(e['seconds'] for e in h) / 60:.1f} min, validation included in the wall time).",
+                  (f"- **wall time of the training: {r['wall_s'] / 60:.1f} min** "
+                   f"(sum of epochs {sum(e['seconds'] for e in h) / 60:.1f} min, validation included in the wall time)."
+                   if not r["done_before"] else
+                   f"- **training: sum of the {len(h)} epochs {sum(e['seconds'] for e in h) / 60:.1f} min** "
+                   f"({r['done_before']} epochs were trained by an earlier, interrupted invocation and read back "
+                   "with `--resume`; the per-epoch seconds below are theirs)."),
                   f"- load: at start `{r['uptime_start']}`; at the end `{r['uptime_end']}`.",
                   f"- shipped: `{r['shipped']}` ({(r['shipped_bytes'] or 0) / 1024:.0f} KiB)" if r["shipped"] else
                   "- not shipped (`--no-ship`)",
-                  f"- test-time clustering chosen on val: radius {r['chosen']['cluster_radius']} m, dynamic "
-                  f"threshold {r['chosen']['dynamic_threshold']}.", "",
+                  f"- test-time clustering chosen on val"
+                  + (f" (every {args.tune_every}th window)" if args.tune_every > 1 else "")
+                  + f": radius {r['chosen']['cluster_radius']} m, dynamic threshold {r['chosen']['dynamic_threshold']}.",
+                  "",
                   "Per epoch (training means; `val_*` on the val windows; ego and motion in m):", "",
                   table([{**e, "epoch": e["epoch"] + 1} for e in h],
                         ["epoch", "loss", "ego", "motion", "seg", "offset", "val_loss", "val_ego", "val_motion",

@@ -36,6 +36,7 @@ from .sensors.labels import LABELS_SENSOR_CODE, LabelConfig, make_labels
 from .sensors.lidar import LidarConfig, LidarModel
 from .sensors.odometry import Odometry, OdometryConfig
 from .sensors.rig import SensorRig
+from .parallel import frames_in_workers
 from .sensors.timing import Clock, NoRadarScanError, TimingConfig
 
 LIDAR_SENSOR_CODE = 1
@@ -66,6 +67,44 @@ def _config_dict(obj):
     return obj
 
 
+class SimulatorSpec:
+    """How to build a :class:`Simulator`: its arguments, picklable, so that another process (a
+    worker of ``frames(workers=N)``, of ``radsim generate``, a Ray task on another machine) builds
+    the same simulator with :meth:`make`::
+
+        spec = SimulatorSpec("urban", seed=0, sequence=2, frames=300, lidar=False)
+        sim = spec.make()                 # == Simulator("urban", seed=0, sequence=2, ...)
+        sim.spec                          # the spec of a simulator, its scenario already built
+
+    ``scenario`` is what ``Simulator`` takes first (a preset name or a ``Scenario``); ``options``
+    its keyword arguments. ``sim.spec`` holds the built ``Scenario`` in place of a preset name, so
+    that making it again (about 35 ms) skips building the scene (0.1-1 s).
+    """
+
+    def __init__(self, scenario: "str | Scenario" = "urban", **options):
+        self.scenario = scenario
+        self.options = options
+
+    def make(self) -> "Simulator":
+        return Simulator(self.scenario, **self.options)
+
+    def replace(self, **options) -> "SimulatorSpec":
+        """The same spec with some keyword arguments changed."""
+        return SimulatorSpec(self.scenario, **{**self.options, **options})
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SimulatorSpec):
+            return NotImplemented
+        same = (self.scenario is other.scenario or  # a built Scenario is equal only to itself
+                isinstance(self.scenario, str) and self.scenario == other.scenario)
+        return same and self.options == other.options
+
+    def __repr__(self) -> str:
+        scenario = self.scenario if isinstance(self.scenario, str) else f"<Scenario {self.scenario.name}>"
+        args = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
+        return f"SimulatorSpec({scenario!r}{', ' if args else ''}{args})"
+
+
 class Simulator:
     """Frames of one simulated sequence.
 
@@ -77,12 +116,14 @@ class Simulator:
             does not depend on it: frame ``j`` is the same for any ``frames > j`` (up to the
             preset's 20 s; asking for more frames lengthens the scenario, which changes it).
         lidar: simulate the lidar (the slow part) or leave ``frame.lidar`` None.
-        radar: radar preset name (``"vod"``, ``"ideal"``), a ``RadarConfig`` or a ``RadarModel``.
-        timing: ``TimingConfig`` or dict of its fields (13 Hz capture, 10 Hz delivery by default).
+        radar: radar preset name (``"vod"``, ``"ideal"``), a dict of ``RadarConfig`` fields
+            (``{"preset": "vod", "az_fov_deg": 30}``), a ``RadarConfig`` or a ``RadarModel``.
+        timing: ``TimingConfig`` or dict of its fields (13.33 Hz capture, 10 Hz delivery by default).
         odometry: ``"default"``, ``"none"`` (exact poses) or an ``OdometryConfig``.
         labels: ``LabelConfig`` or dict (label noise knobs, off by default).
         lidar_config: ``LidarConfig`` or dict (beams, azimuth step, noise).
-        radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from).
+        radar_rays: ``RadarRays`` or dict (the ray grid the radar returns come from; it covers the
+            radar's field of view, ``RadarConfig.az_fov_deg`` / ``el_fov_deg``).
         raycaster: ``"embree"`` (default) or ``"pybullet"``.
         rig: a ``SensorRig`` (VoD extrinsics by default).
         **scenario_options: passed to the preset (e.g. ``speed_kmh`` for ``straight``).
@@ -94,8 +135,8 @@ class Simulator:
                  rig: SensorRig | None = None, **scenario_options):
         if int(seed) != seed or seed < 0 or int(sequence) != sequence or sequence < 0:
             raise ValueError(f"seed and sequence must be non-negative integers, got {seed!r}, {sequence!r}")
-        # the arguments, as given: worker processes of frames(workers=N) rebuild the same simulator
-        # (with the scenario itself, once built, so that they need not build the scene again)
+        # the arguments, as given, for self.spec (with the scenario itself once built, so that a
+        # worker process making the simulator from the spec does not build the scene again)
         options = dict(seed=seed, sequence=sequence, frames=frames, lidar=lidar, radar=radar, timing=timing,
                        odometry=odometry, labels=labels, lidar_config=lidar_config, radar_rays=radar_rays,
                        raycaster=raycaster, rig=rig)
@@ -117,7 +158,7 @@ class Simulator:
                 if need > _preset_duration(scenario):
                     scenario_options["duration"] = need + 0.5
             self.scenario = make_scenario(scenario, self.seed, self.sequence, **scenario_options)
-        self._spec = (self.scenario, options)
+        self.spec = SimulatorSpec(self.scenario, **options)
         n_max = int(math.floor(self.scenario.duration * self.timing.lidar_rate_hz + 1e-9)) + 1
         self.n_frames = n_max if frames is None else int(frames)
         if self.n_frames > n_max:
@@ -127,14 +168,13 @@ class Simulator:
         self._T_ego_radar, self._T_ego_camera = self.rig.T_ego_radar, self.rig.T_ego_camera  # fixed from here on
         self.lidar_enabled = bool(lidar)
         self.lidar = LidarModel(_as(LidarConfig, lidar_config, "lidar_config"))
-        self.radar_rays = _as(RadarRays, radar_rays, "radar_rays")
-        self.radar_rays.validate()
-        self._radar_dirs = self.radar_rays.directions()
+        self.radar_rays = RadarRays.coerce(radar_rays, "radar_rays")
         self.radar_model = _radar_model(radar)
+        rc = self.radar_model.config
+        self._radar_dirs = self.radar_rays.directions(rc.az_fov_deg, rc.el_fov_deg)  # the radar's own FoV
         # no need to cast radar rays beyond the range the radar reports (returns there are cut)
-        rc = getattr(self.radar_model, "config", None)
         self._radar_cast_range = self.radar_rays.max_range_m
-        if rc is not None and rc.has_fov_limits:
+        if rc.has_fov_limits:
             self._radar_cast_range = min(self._radar_cast_range, rc.range_max_m)
         odo = OdometryConfig.preset(odometry) if isinstance(odometry, str) else _as(OdometryConfig, odometry, "odometry")
         self.odometry = Odometry(odo, self.seed, self.sequence, self.n_frames, 1.0 / self.timing.lidar_rate_hz)
@@ -147,7 +187,7 @@ class Simulator:
             "scenario": self.scenario.name, "seed": self.seed, "sequence": self.sequence, "frames": self.n_frames,
             "duration": self.scenario.duration, "lidar": self.lidar_enabled, "timing": self.timing,
             "odometry": odo, "labels": self.label_config, "lidar_config": self.lidar.config,
-            "radar_rays": self.radar_rays, "radar": getattr(self.radar_model, "config", str(radar)),
+            "radar_rays": self.radar_rays, "radar": self.radar_model.config.to_dict(),
             "raycaster": raycaster, "scenario_options": scenario_options,
             "rig": {"T_ego_lidar": self.rig.T_ego_lidar, "T_camera_lidar": self.rig.T_camera_lidar,
                     "T_camera_radar": self.rig.T_camera_radar, "P2": self.rig.P2},
@@ -169,8 +209,8 @@ class Simulator:
         With ``workers > 1`` they are simulated in that many spawned worker processes, a block of
         ``STATE_BLOCK`` consecutive frames per task, and yielded in order: the same frames, byte
         for byte, as :meth:`frame` gives (a frame depends only on seed, sequence and index). Each
-        worker builds its own copy of this simulator from its scenario and arguments (about half
-        a second: worth it for hundreds of frames). See :mod:`radsim.parallel`.
+        worker makes its own copy of this simulator from :attr:`spec` (about half a second with
+        the worker's start: worth it for hundreds of frames). See :mod:`radsim.parallel`.
         """
         indices = range(self.n_frames) if indices is None else list(indices)
         for j in indices:
@@ -182,9 +222,7 @@ class Simulator:
             for j in indices:
                 yield self.frame(j)
             return
-        from .parallel import frames_in_workers
-
-        yield from frames_in_workers(self, self._spec, [int(j) for j in indices], int(workers), STATE_BLOCK)
+        yield from frames_in_workers(self, [int(j) for j in indices], int(workers), STATE_BLOCK)
 
     # --- one frame --------------------------------------------------------------------------
     def frame(self, j: int) -> Frame:
@@ -196,8 +234,7 @@ class Simulator:
         radar, rtruth = self.radar_scan(j)
         lidar, ltruth = self.lidar_sweep(j) if self.lidar_enabled else (None, self._lidar_pose(j))
         calib = self.rig.calibration
-        t_pose = self.clock.pose_time(j)
-        poses = self.odometry.poses(j, self._ego(t_pose).T_world_body[0], self._T_ego_camera)
+        poses = self.poses(j)
         t_lidar, T_world_lidar = ltruth[0], ltruth[1]
         objects_l = self.scenario.object_states(t_lidar, self.sensor.actor_state(t_lidar))
         label_rng = sensor_rng(self.seed, self.sequence, LABELS_SENSOR_CODE, j) if self.label_config.noisy else None
@@ -209,6 +246,16 @@ class Simulator:
                       lidar_instance=ltruth[2] if lidar is not None else np.zeros(0, np.int64),
                       lidar_point_time=ltruth[3] if lidar is not None else np.zeros(0), **rtruth)
         return Frame(obs, truth)
+
+    def poses(self, j: int):
+        """The odometry poses of frame ``j`` (``Poses``: what the pose file holds)."""
+        return self.odometry.poses(j, self._ego(self.clock.pose_time(j)).T_world_body[0], self._T_ego_camera)
+
+    def radar_and_poses(self, j: int):
+        """Frame ``j``'s radar columns (N, 7) and odometry poses alone, without lidar, labels and
+        truth: the same numbers as :meth:`frame` gives (what stacking earlier scans needs)."""
+        self._prefetch_states(j)
+        return self.radar_scan(j)[0], self.poses(j)
 
     def radar_scan(self, j: int):
         """Radar columns (N, 7) of frame ``j`` and its truth fields."""
@@ -339,13 +386,13 @@ def _as(cls, value, name):
 
 
 def _radar_model(radar):
+    """A RadarModel as is; a preset name, a dict of RadarConfig fields or a RadarConfig (ConfigError
+    naming ``radar`` otherwise) made into one."""
     from .sensors.radar import RadarConfig, RadarModel
 
     if isinstance(radar, RadarModel):
         return radar
-    if isinstance(radar, (str, RadarConfig)):
-        return RadarModel(radar)
-    raise ValueError(f"radar must be a preset name, a RadarConfig or a RadarModel, got {type(radar).__name__}")
+    return RadarModel(RadarConfig.coerce(radar, "radar"))
 
 
-__all__ = ["Simulator", "sensor_rng"]
+__all__ = ["Simulator", "SimulatorSpec", "sensor_rng"]

@@ -24,24 +24,7 @@ module                 what it holds
 ``metrics``            segmentation IoU, instance precision / recall, motion and ego errors
 =====================  ====================================================================
 
-Importing this package does not import torch; the factories below do, when called (that is how
-``accumulate.ego.ESTIMATORS`` and ``accumulate.dynamic.CORRECTORS`` register the two methods).
+Importing this package does not import torch (its modules do). ``accumulate/registry.py``
+registers the two methods as ``"accumulate.pcac.methods:PcacEgo"`` and ``":PcacCorrector"``
+strings, so torch is imported only when one is built.
 """
-from __future__ import annotations
-
-
-def em_pcac(**options):
-    """``em-pcac`` (:class:`accumulate.pcac.methods.PcacEgo`); imports torch on the first call."""
-    from .methods import PcacEgo
-
-    return PcacEgo(**options)
-
-
-def dyn_pcac(**options):
-    """``dyn-pcac`` (:class:`accumulate.pcac.methods.PcacCorrector`); imports torch on the first call."""
-    from .methods import PcacCorrector
-
-    return PcacCorrector(**options)
-
-
-__all__ = ["em_pcac", "dyn_pcac"]

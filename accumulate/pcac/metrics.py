@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..metrics import rpe
+from ..evaluation.rpe import rpe
 from .targets import CLUTTER_CLASS, DYNAMIC_CLASS, STATIC_CLASS
 
 

@@ -5,7 +5,7 @@ For a window of frames (newest first, scan 0 the reference) with :class:`radsim.
 - ego: ``T_ref_scan = inv(T_world_radar(ref)) @ T_world_radar(scan)`` at the radar captures, the
   exact interval ``tau = t_ref - t_scan`` and each scan's exact radar velocity (its own frame);
 - per point its class (0 static: environment or a parked object; 1 dynamic: an object faster
-  than :data:`accumulate.accumulation_metrics.MOVING_SPEED` at its scan or at the reference, as
+  than :data:`accumulate.evaluation.point_errors.MOVING_SPEED` at its scan or at the reference, as
   the accumulation metrics count it; 2 clutter: false alarm or multipath ghost), its window-local
   instance (dynamic points only, -1 else), its exact position at the reference capture in the
   reference radar frame (the scoring target of :mod:`accumulate.accumulation_metrics`; NaN for
@@ -24,7 +24,7 @@ import numpy as np
 from radsim.frame import FALSE_ALARM, GHOST, Frame
 from radsim.geometry import apply_T, inv_T, point_velocity
 
-from ..accumulation_metrics import MOVING_SPEED
+from ..evaluation.point_errors import MOVING_SPEED
 
 STATIC_CLASS, DYNAMIC_CLASS, CLUTTER_CLASS = 0, 1, 2
 CLASS_NAMES = ("static", "dynamic", "clutter")
