@@ -257,7 +257,7 @@ def test_entry_points_of_an_installed_distribution(straight, tmp_path, capsys):
         assert summary[0]["method"] == "em-fake?speed=4.1"
         assert summary[0]["rpe_trans_mean_m"] == pytest.approx(expected.mean(), rel=1e-9)
         rows = score_accumulation([straight], egos=["em-fake"], dyns="all", scans=2)
-        assert {r["dyn"] for r in rows} == {"none", "dyn-gt", "dyn-vrr", "dyn-vkf", "dyn-oracle", "dyn-fake"}
+        assert {r["dyn"] for r in rows} == {"none", "dyn-gt", "dyn-vrr", "dyn-vkf", "dyn-oracle", "dyn-pcac", "dyn-fake"}
         assert main(["score-accumulation", "--scenario", "straight", "--frames", "3", "--radar", "ideal",
                      "--ego", "em-fake", "--dyn", "dyn-fake", "--scans", "2", "--out", str(tmp_path / "o")]) == 0
         assert "| em-fake | dyn-fake | 2 |" in capsys.readouterr().out

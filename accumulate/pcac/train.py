@@ -86,9 +86,9 @@ def train(dataset, cfg: PcacConfig, epochs: int, out_dir, seed: int = 0, resume:
     """Train on ``dataset`` (a :class:`accumulate.pcac.dataset.PcacWindows`); see the module docstring.
 
     Refuses an ``out_dir`` that already holds another run's checkpoint unless ``resume``; a
-    resumed run must have the same configuration, seed, epochs and data. ``val``: optional
-    validation windows (choose ``best.pt`` by their loss). ``progress``: a bar per epoch;
-    ``verbose``: one line per epoch. Returns the history and the paths.
+    resumed run must have the same configuration, seed and data (``epochs`` may cut it short or
+    extend it). ``val``: optional validation windows (choose ``best.pt`` by their loss).
+    ``progress``: a bar per epoch; ``verbose``: one line per epoch. Returns the history and the paths.
     """
     out_dir = Path(out_dir)
     last, best = out_dir / "last.pt", out_dir / "best.pt"
@@ -103,11 +103,13 @@ def train(dataset, cfg: PcacConfig, epochs: int, out_dir, seed: int = 0, resume:
     start, history, best_loss = 0, [], float("inf")
     if resume and last.exists():
         ck = torch.load(last, map_location="cpu", weights_only=True)
-        mismatch = [k for k, mine in (("config", cfg.to_dict()), ("seed", seed), ("epochs", epochs), ("data", data_info))
+        # --epochs may differ: the learning rate decays per epoch whatever the total, so a run cut
+        # short after e epochs is the run of e epochs, and one resumed with more extends it
+        mismatch = [k for k, mine in (("config", cfg.to_dict()), ("seed", seed), ("data", data_info))
                     if ck.get(k) != mine]
         if mismatch:
             raise ValueError(f"{last}: this run was started with a different {', '.join(mismatch)}; "
-                             f"resume needs the same --data, --scans, --epochs, --seed and variant")
+                             f"resume needs the same --data, --scans, --seed and variant")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
