@@ -19,6 +19,7 @@ import numpy as np
 from ...frame import STATIC
 from .cfar import CellAveragingCfar, InterferenceMap, beam_key
 from .config import RadarConfig
+from .grouping import first_max_per_run, run_ids, run_starts, top_k_per_group
 
 _DEG = math.pi / 180.0
 
@@ -190,7 +191,7 @@ class CellGrid:
         cell_of_group = run_ids(cstart, len(gstart))
         cell_power = np.bincount(cell_of_group, weights=gw, minlength=len(cstart))
         # the dominant (strongest) group of each cell, the first one on a tie
-        dom = first_max_per_run(gw, cstart)
+        dom = first_max_per_run(gw, cstart, cell_of_group)
         if c.max_angles_per_rd_cell is not None:
             # Angle finding resolves only a few peaks per range-Doppler cell: keep the strongest
             # angle cells of each (range, Doppler) pair, and none masked by the strongest one's sidelobes.
@@ -253,50 +254,7 @@ class CellGrid:
         half = 0.5 * seen.extent
         imap = InterferenceMap.build(beams, seen.r - half, seen.r + half, loop_gain * seen.echo,
                                      self.config.range_res_m)
-        return imap, self.cfar.interference(imap, beams[rows], bins[0][rows])
-
-
-# --- grouping helpers (runs of equal keys in sorted arrays) --------------------------------------
-def run_starts(sorted_keys: np.ndarray) -> np.ndarray:
-    """Start index of each run of equal values in a sorted, non-empty array."""
-    brk = np.empty(len(sorted_keys), bool)
-    brk[0] = True
-    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=brk[1:])
-    return np.flatnonzero(brk)
-
-
-def run_ids(starts: np.ndarray, n: int) -> np.ndarray:
-    """(n,) the run number of every element, for runs beginning at ``starts`` (ascending, from 0)."""
-    return np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
-
-
-def first_max_per_run(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """Index of the first maximum of ``values`` within each run ``starts[i]:starts[i + 1]``."""
-    run = run_ids(starts, len(values))
-    cand = np.flatnonzero(values >= np.maximum.reduceat(values, starts)[run])
-    return cand[run_starts(run[cand])]
-
-
-def top_k_per_group(group: np.ndarray, power: np.ndarray, k: int, rel_floor: float) -> np.ndarray:
-    """Mask of the ``k`` strongest rows of each group, dropping rows below ``rel_floor`` x the
-    group's max (the first row on a tie of powers)."""
-    if k == 1 and len(group) and (group[1:] >= group[:-1]).all():  # sorted groups: one pass
-        keep = np.zeros(len(group), bool)
-        keep[first_max_per_run(power, run_starts(group))] = True
-        return keep
-    order = np.lexsort((-power, group))
-    g = group[order]
-    start = np.empty(len(g), bool)
-    start[:1] = True
-    np.not_equal(g[1:], g[:-1], out=start[1:])
-    pos = np.arange(len(g))
-    first = np.maximum.accumulate(np.where(start, pos, 0))
-    rank = pos - first
-    p = power[order]
-    ok = (rank < k) & (p >= rel_floor * p[first])
-    keep = np.zeros(len(g), bool)
-    keep[order[ok]] = True
-    return keep
+        return imap, self.cfar.interference(imap, beams[rows], bins[0][rows], group=imap.return_group[rows])
 
 
 __all__ = ["Cells", "CellGrid", "SeenReturns", "first_max_per_run", "run_ids", "run_starts", "top_k_per_group"]

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import RadarConfig
+from .grouping import searchsorted_many, stable_argsort
 
 _FIELD = 4096  # Doppler, azimuth and elevation bins per beam key, offset by half
 _HALF = _FIELD // 2
@@ -58,18 +59,35 @@ class _Axis:
     @classmethod
     def build(cls, g: np.ndarray, x: np.ndarray, c: np.ndarray, n_groups: int) -> "_Axis":
         key = g * _SPAN_M + (0.5 * _SPAN_M + x)  # a group's positions lie in its own span, |x| < SPAN / 2
-        order = np.argsort(key, kind="stable")
+        order = stable_argsort(key)
         c, x = c[order], x[order]
-        first = np.searchsorted(g[order], np.arange(n_groups + 1), side="left")
+        first = np.concatenate([[0], np.cumsum(np.bincount(g, minlength=n_groups))])  # entries sorted by group
         return cls(key[order], np.concatenate([[0.0], np.cumsum(c)]), np.concatenate([[0.0], np.cumsum(c * x)]),
                    first)
 
-    def sums(self, gi: np.ndarray, x: np.ndarray):
-        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) with ``x_i <= x`` for
-        every row of ``x`` (K, Q), in one search."""
+    @staticmethod
+    def needles(gi: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Search keys of positions ``x`` (K, Q) in groups ``gi`` (Q,)."""
+        return gi * _SPAN_M + 0.5 * _SPAN_M + x
+
+    def sums(self, gi: np.ndarray, needle: np.ndarray):
+        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) whose key is at most
+        ``needle`` (K, Q, from :meth:`needles`), in one search.
+
+        A group without entries sums to exactly 0 (``c[i1] - c[i0]`` with ``i1 = i0``): only the
+        queries of groups with entries are searched (while the sums are finite, as they are)."""
+        out_c, out_cx = np.zeros(needle.shape), np.zeros(needle.shape)
         i0 = self.first[gi]
-        i1 = np.searchsorted(self.key, (gi * _SPAN_M + 0.5 * _SPAN_M + x).ravel(), side="right").reshape(x.shape)
-        return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
+        if np.isfinite(self.c[-1]) and np.isfinite(self.cx[-1]):
+            has = np.flatnonzero(self.first[gi + 1] > i0)
+        else:  # an inf or NaN entry: differences of equal prefix sums are not 0
+            has = np.arange(len(gi))
+        if len(has):
+            i0 = i0[has]
+            i1 = searchsorted_many(self.key, needle[:, has], side="right")
+            out_c[:, has] = self.c[i1] - self.c[i0]
+            out_cx[:, has] = self.cx[i1] - self.cx[i0]
+        return out_c, out_cx
 
 
 @dataclass
@@ -86,6 +104,7 @@ class InterferenceMap:
     groups: np.ndarray  # (G,) sorted unique beam keys
     points: _Axis
     ramps: _Axis
+    return_group: np.ndarray  # (R,) row of ``groups`` of each return the map was built from
 
     POINT_FRACTION = 0.125
 
@@ -100,19 +119,33 @@ class InterferenceMap:
         mid = 0.5 * (lo[pt] + hi[pt])
         return cls(groups, _Axis.build(g[pt], mid, power[pt], len(groups)),
                    _Axis.build(np.concatenate([g[sp], g[sp]]), np.concatenate([lo[sp], hi[sp]]),
-                               np.concatenate([w, -w]), len(groups)))
+                               np.concatenate([w, -w]), len(groups)), g)
+
+    def group_index(self, beam: np.ndarray) -> np.ndarray:
+        """Row of ``groups`` of each beam key, -1 for a beam with no returns."""
+        beam = np.asarray(beam, np.int64)
+        if len(self.groups) == 0:
+            return np.full(beam.shape, -1, np.int64)
+        gi = np.minimum(searchsorted_many(self.groups, beam), len(self.groups) - 1)
+        return np.where(self.groups[gi] == beam, gi, -1)
 
     def below(self, beam: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Power of each query's group below range ``x`` (0 for a group with no returns); ``x`` is
         (Q,) or (K, Q) for K ranges per query."""
+        return self.below_in(self.group_index(beam), x)
+
+    def below_in(self, gi: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """:meth:`below` by group row ``gi`` (:meth:`group_index`; -1: no returns, power 0)."""
         x = np.asarray(x, dtype=np.float64)
         x2 = np.atleast_2d(x)
-        gi = np.searchsorted(self.groups, beam)
-        known = (gi < len(self.groups)) & (self.groups[np.minimum(gi, len(self.groups) - 1)] == beam)
-        gi = np.where(known, gi, 0)
-        p, _ = self.points.sums(gi, x2)
-        cw, cwa = self.ramps.sums(gi, x2)
-        out = np.where(known, p + x2 * cw - cwa, 0.0)
+        out = np.zeros(x2.shape)
+        q = np.flatnonzero(gi >= 0)  # queries in beams without returns need no search
+        if len(q):
+            g, xq = gi[q], x2[:, q]
+            needle = _Axis.needles(g, xq)
+            p, _ = self.points.sums(g, needle)
+            cw, cwa = self.ramps.sums(g, needle)
+            out[:, q] = p + xq * cw - cwa
         return out.reshape(x.shape)
 
     def window(self, beam: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
@@ -131,19 +164,21 @@ class CellAveragingCfar:
         self.g = int(config.cfar_guard_cells)  # per side
         self.res = config.range_res_m
 
-    def interference(self, imap: InterferenceMap | None, beam: np.ndarray, r_bin: np.ndarray) -> np.ndarray:
+    def interference(self, imap: InterferenceMap | None, beam: np.ndarray, r_bin: np.ndarray,
+                     group: np.ndarray | None = None) -> np.ndarray:
         """Mean power of the training cells of cells in range bin ``r_bin`` of Doppler bin ``beam``
         (noise units; 1 = noise only). Training cells are range bins ``r +- (G+1 .. G+N)``, none
-        below bin 0 (a cell near the radar averages over fewer). Empty ones hold noise only."""
+        below bin 0 (a cell near the radar averages over fewer). Empty ones hold noise only.
+        ``group``: the beams' rows in ``imap`` (:meth:`InterferenceMap.group_index`), when known."""
         r_bin = np.asarray(r_bin, np.int64)
         if not self.on or imap is None or len(r_bin) == 0:
             return np.ones(len(r_bin))
         n, g, res = self.n, self.g, self.res
-        n_left = np.clip(r_bin - g, 0, n)
+        n_left = np.minimum(np.maximum(r_bin - g, 0), n)
         # the four window edges in one lookup: left (lo, hi], right (lo, hi]
         edges = np.stack([np.maximum(r_bin - g - n, 0), np.maximum(r_bin - g, 0), r_bin + g + 1,
                           r_bin + g + n + 1]) * res
-        b = imap.below(beam, edges)
+        b = imap.below_in(imap.group_index(beam) if group is None else group, edges)
         left = np.where(edges[1] > edges[0], b[1] - b[0], 0.0)
         return 1.0 + (left + b[3] - b[2]) / (n_left + n)
 

@@ -93,13 +93,13 @@ class GhostModel:
         # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
         r2 = np.einsum("ik,ik->i", P_all, P_all)
         R2g = r2[:, None] + 4.0 * s0 * S
-        ok = (S * np.sign(s0) >= dmin) & (strength[src][:, None] * (loss / loss_max) >= min_snr * R2g ** 2)
+        ci, li = np.nonzero((S * np.sign(s0) >= dmin) & (strength[src][:, None] * (loss / loss_max) >= min_snr * R2g ** 2))
         # specular point lam * P' with lam = s0 / (s0 + sP), inside the patch; in-plane coordinates
-        # of P' are those of P (P' - P is along n)
-        lam = s0 / (s0 + S)
-        ok &= np.abs(lam * (P_all @ along.T) - np.einsum("lk,lk->l", ctr, along)) <= half[:, 0]
-        ok &= np.abs(lam * (P_all @ up.T) - np.einsum("lk,lk->l", ctr, up)) <= half[:, 1]
-        ci, li = np.nonzero(ok)
+        # of P' are those of P (P' - P is along n). Tested on the pairs left (about a sixth).
+        lam = s0[li] / (s0[li] + S[ci, li])
+        on = np.abs(lam * (P_all @ along.T)[ci, li] - np.einsum("lk,lk->l", ctr, along)[li]) <= half[li, 0]
+        on &= np.abs(lam * (P_all @ up.T)[ci, li] - np.einsum("lk,lk->l", ctr, up)[li]) <= half[li, 1]
+        ci, li = ci[on], li[on]
         if len(ci) == 0:
             return None
         nl = n[li]
