@@ -7,6 +7,8 @@ tolerance: a difference of one ulp would change a generated dataset.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -160,3 +162,61 @@ def test_interference_map_and_lookups_equal_the_plain_forms_bit_for_bit():
         b = _reference_below(imap, beam[rows], edges)
         want = 1.0 + (np.where(edges[1] > edges[0], b[1] - b[0], 0.0) + b[3] - b[2]) / (np.clip(rb - gd, 0, n) + n)
         assert np.array_equal(by_key, want)
+
+
+# --- writers ------------------------------------------------------------------------------------
+def test_npy_member_bytes_equal_write_array():
+    import io
+
+    from radsim.datasets.truth_io import _npy
+
+    rng = np.random.default_rng(0)
+    arrays = [np.array(3, np.int64), np.array(1.5), np.zeros(0), np.zeros((0, 3)), rng.random((230, 3)),
+              rng.integers(-3, 9, 71), np.array(["Car", "Pedestrian", ""]).astype("<U16"), rng.random((5, 4, 4)),
+              rng.random(7).astype(np.float32), np.array([True, False])]
+    for a in arrays + arrays:  # twice: the second time from the header cache
+        buf = io.BytesIO()
+        np.lib.format.write_array(buf, a, allow_pickle=False)
+        assert _npy(a) == buf.getvalue()
+
+
+def test_remembered_deflate_equals_a_fresh_one():
+    import zlib
+
+    from radsim.datasets import truth_io
+
+    rng = np.random.default_rng(1)
+    for raw in (b"", b"x" * 100, rng.random(300).tobytes(), rng.random(5000).tobytes()):
+        for _ in range(2):
+            assert truth_io._deflate(raw) == (zlib.crc32(raw), zlib.compress(raw, zlib.Z_DEFAULT_COMPRESSION, -15))
+
+
+def _labels_text_reference(kitti):
+    from radsim.datasets.vod_files import _fmt, _fmt_score
+
+    nums = np.column_stack([kitti.alpha, kitti.bbox, kitti.dims, kitti.location, kitti.rotation_y,
+                            kitti.score]).astype(np.float64) if len(kitti) else np.zeros((0, 13))
+    lines = []
+    for i in range(len(kitti)):
+        fields = [str(kitti.cls[i]), str(int(kitti.track_id[i])), str(int(kitti.occluded[i]))]
+        lines.append(" ".join(fields + [_fmt(x) for x in nums[i, :12]] + [_fmt_score(nums[i, 12])]) + "\n")
+    return "".join(lines)
+
+
+def test_label_files_equal_the_plain_encoding():
+    from radsim import Simulator
+    from radsim.datasets import vod_files as vf
+
+    sim = Simulator("intersection", seed=1, lidar=False, frames=30)
+    for j in (0, 14, 29):
+        obs = sim.frame(j).observation
+        c = obs.calib
+        kitti = vf.labels_to_kitti(obs.labels, c.T_camera_radar, c.P2, sim.rig.image_size, T_camera_lidar=c.T_camera_lidar)
+        assert vf.labels_text(kitti) == _labels_text_reference(kitti)
+        # the rig's inverses are remembered: the same numbers as computed in place
+        T_lr = np.linalg.inv(c.T_camera_lidar) @ c.T_camera_radar
+        yaw = vf._lidar_yaw(np.asarray(obs.labels.yaw, np.float64), np.linalg.inv(T_lr)[:3, :3])
+        assert np.array_equal(kitti.rotation_y, -yaw - np.pi / 2)
+    scored = dataclasses.replace(kitti, score=np.linspace(0.1, 1.0, len(kitti)))
+    assert vf.labels_text(scored) == _labels_text_reference(scored)
+

@@ -13,7 +13,9 @@ same bytes (``np.savez`` stamps the current time into the zip). Its layout is ex
 ``zipfile`` writes for deflated members opened with ``force_zip64=True`` on a seekable stream
 (a zip64 extra field in each local header, none in the central directory): built directly with
 ``struct`` and one ``zlib`` call per member, about twice as fast, which matters at one sidecar per
-generated frame (tests/test_generate.py compares the two byte for byte).
+generated frame (tests/test_generate.py compares the two byte for byte). For the same reason each
+member's ``.npy`` header is made once per dtype and shape, and small members that repeat from
+frame to frame (a sequence's object ids, classes and sizes, empty arrays) are deflated once.
 """
 from __future__ import annotations
 
@@ -69,16 +71,51 @@ _LOCAL = struct.Struct("<4s2B4HL2L2H")
 _CENTRAL = struct.Struct("<4s4B4HL2L5H2L")
 _END = struct.Struct("<4s4H2LH")
 _ZIP64_EXTRA = struct.Struct("<HHQQ")
-_ZIP64_VERSION, _UNIX, _DEFLATED = 45, 3, 8
+_ZIP64_VERSION, _UNIX, _DEFLATED_METHOD = 45, 3, 8
 _DOSDATE = (_ZIP_DATE[0] - 1980) << 9 | _ZIP_DATE[1] << 5 | _ZIP_DATE[2]
 _DOSTIME = _ZIP_DATE[3] << 11 | _ZIP_DATE[4] << 5 | _ZIP_DATE[5] // 2
 _MODE = 0o644 << 16  # external attributes: -rw-r--r--
 
 
+_NPY_HEADERS: dict = {}  # (dtype, shape) -> the .npy header write_array writes for them
+_DEFLATED: dict = {}  # raw member bytes -> (crc32, raw deflate): members that repeat from frame to frame
+_MEMO_MAX_BYTES = 16384  # only small members are remembered (object tables, scalars, empty arrays)
+_MEMO_MAX_ENTRIES = 256
+
+
 def _npy(arr: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array(buf, arr, allow_pickle=False)
-    return buf.getvalue()
+    """The bytes ``np.lib.format.write_array`` writes for ``arr`` (C-contiguous, no objects): its
+    version 1.0 header (made once per dtype and shape by numpy itself) and the array's bytes."""
+    key = (arr.dtype, arr.shape)
+    header = _NPY_HEADERS.get(key)
+    if header is None:
+        buf = io.BytesIO()
+        try:
+            np.lib.format.write_array_header_1_0(buf, np.lib.format.header_data_from_array_1_0(arr))
+        except ValueError:  # a header too long for version 1.0: write_array would pick another version
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, arr, allow_pickle=False)
+            return buf.getvalue()
+        if len(_NPY_HEADERS) > 4096:
+            _NPY_HEADERS.clear()
+        header = _NPY_HEADERS[key] = buf.getvalue()
+    return header + arr.tobytes()
+
+
+def _deflate(raw: bytes) -> tuple[int, bytes]:
+    """``(crc32, raw deflate)`` of a member, as zipfile's compressor makes them. Small members that
+    repeat (a sequence's object ids, classes, sizes; empty arrays) are deflated once: the same
+    input gives the same output, so remembering it changes no byte."""
+    if len(raw) <= _MEMO_MAX_BYTES:
+        hit = _DEFLATED.get(raw)
+        if hit is not None:
+            return hit
+    out = zlib.crc32(raw), zlib.compress(raw, zlib.Z_DEFAULT_COMPRESSION, -15)  # as zipfile's compressor
+    if len(raw) <= _MEMO_MAX_BYTES:
+        if len(_DEFLATED) >= _MEMO_MAX_ENTRIES:
+            _DEFLATED.clear()
+        _DEFLATED[raw] = out
+    return out
 
 
 def truth_bytes(truth: Truth) -> bytes:
@@ -86,13 +123,12 @@ def truth_bytes(truth: Truth) -> bytes:
     parts, central, offset = [], [], 0
     for name, arr in truth_to_arrays(truth).items():
         raw = _npy(arr)
-        data = zlib.compress(raw, zlib.Z_DEFAULT_COMPRESSION, -15)  # raw deflate, as zipfile's compressor
-        crc = zlib.crc32(raw)
+        crc, data = _deflate(raw)
         fname = (name + ".npy").encode("ascii")
-        local = _LOCAL.pack(b"PK\x03\x04", _ZIP64_VERSION, 0, 0, _DEFLATED, _DOSTIME, _DOSDATE, crc,
+        local = _LOCAL.pack(b"PK\x03\x04", _ZIP64_VERSION, 0, 0, _DEFLATED_METHOD, _DOSTIME, _DOSDATE, crc,
                             0xFFFFFFFF, 0xFFFFFFFF, len(fname), _ZIP64_EXTRA.size)
         parts += [local, fname, _ZIP64_EXTRA.pack(1, 16, len(raw), len(data)), data]
-        central += [_CENTRAL.pack(b"PK\x01\x02", _ZIP64_VERSION, _UNIX, _ZIP64_VERSION, 0, 0, _DEFLATED,
+        central += [_CENTRAL.pack(b"PK\x01\x02", _ZIP64_VERSION, _UNIX, _ZIP64_VERSION, 0, 0, _DEFLATED_METHOD,
                                   _DOSTIME, _DOSDATE, crc, len(data), len(raw), len(fname), 0, 0, 0, 0,
                                   _MODE, offset), fname]
         offset += len(local) + len(fname) + _ZIP64_EXTRA.size + len(data)

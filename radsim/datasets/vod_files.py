@@ -516,14 +516,16 @@ def labels_text(kitti: KittiLabels, path="") -> str:
                             kitti.score]).astype(np.float64) if k else np.zeros((0, 13))
     if not np.all(np.isfinite(nums)):
         raise ValueError(f"{path}: refusing to write NaN or inf label values")
+    if not len(kitti.track_id) == len(kitti.occluded) == k:
+        raise ValueError(f"{path}: {k} classes, {len(kitti.track_id)} track ids, {len(kitti.occluded)} occluded flags")
     lines = []
-    for i in range(k):
-        name = str(kitti.cls[i])
+    # Python floats (tolist) print as their float64 (repr), without a numpy scalar per number
+    for name, tid, occ, row in zip(np.asarray(kitti.cls).tolist(), np.asarray(kitti.track_id).tolist(),
+                                   np.asarray(kitti.occluded).tolist(), nums.tolist()):
+        name = str(name)
         if not name or any(c.isspace() for c in name):
             raise ValueError(f"{path}: class name {name!r} must be one word")
-        fields = [name, str(int(kitti.track_id[i])), str(int(kitti.occluded[i]))]
-        fields += [_fmt(x) for x in nums[i, :12]] + [_fmt_score(nums[i, 12])]
-        lines.append(" ".join(fields) + "\n")
+        lines.append(f"{name} {int(tid)} {int(occ)} {' '.join(map(_fmt, row[:12]))} {_fmt_score(row[12])}\n")
     return "".join(lines)
 
 
@@ -584,6 +586,11 @@ def _lidar_yaw(yaw_r: np.ndarray, R_rl: np.ndarray) -> np.ndarray:
     return np.arctan2(h[:, 1], h[:, 0])
 
 
+_CORNER_X = np.array([1, 1, -1, -1, 1, 1, -1, -1]) / 2  # corner offsets in units of l, w, h
+_CORNER_Z = np.array([1, -1, -1, 1, 1, -1, -1, 1]) / 2
+_CORNER_Y = np.array([0, 0, 0, 0, -1, -1, -1, -1])
+
+
 def kitti_box_corners(kitti: KittiLabels) -> np.ndarray:
     """``(K, 8, 3)`` camera-frame corners of the boxes as KITTI tools read the label fields:
     bottom centre ``location``, height up the camera's -y axis, ``rotation_y`` about camera y.
@@ -597,9 +604,9 @@ def kitti_box_corners(kitti: KittiLabels) -> np.ndarray:
     loc = np.asarray(kitti.location, np.float64).reshape(-1, 3)
     k = len(loc)
     h, w, l = (np.asarray(kitti.dims, np.float64).reshape(k, 3)[:, j, None] for j in range(3))
-    x = l * (np.array([1, 1, -1, -1, 1, 1, -1, -1]) / 2)
-    z = w * (np.array([1, -1, -1, 1, 1, -1, -1, 1]) / 2)
-    y = h * np.array([0, 0, 0, 0, -1, -1, -1, -1])
+    x = l * _CORNER_X
+    z = w * _CORNER_Z
+    y = h * _CORNER_Y
     ry = np.asarray(kitti.rotation_y, np.float64).reshape(k, 1)
     c, s = np.cos(ry), np.sin(ry)
     corners = np.stack([c * x + s * z, y, -s * x + c * z], axis=-1)
@@ -638,11 +645,30 @@ def project_boxes(corners_cam: np.ndarray, P2: np.ndarray, image_size=IMAGE_SIZE
     top = np.where(valid, v, big).min(axis=1)
     bottom = np.where(valid, v, -big).max(axis=1)
     W, H = image_size
-    box = np.column_stack([np.clip(left, 0, W - 1), np.clip(top, 0, H - 1),
-                           np.clip(right, 0, W - 1), np.clip(bottom, 0, H - 1)])
+    lo, hi = np.zeros(4), np.array([W - 1, H - 1, W - 1, H - 1], np.float64)
+    box = np.minimum(np.maximum(np.column_stack([left, top, right, bottom]), lo), hi)  # clipped
     seen = valid.any(axis=1) & (right > 0) & (left < W - 1) & (bottom > 0) & (top < H - 1)
     box[~seen] = 0.0
     return box.reshape(K, 4)
+
+
+_RIG_INVERSES: dict = {}  # (T_camera_lidar, T_camera_radar) bytes -> (T_lidar_radar, R_radar_lidar)
+
+
+def _lidar_from_radar(T_cl: np.ndarray, T_cr: np.ndarray):
+    """``inv(T_cl) @ T_cr`` and the rotation of its inverse: the same for every frame of a rig, so
+    computed once (the same numbers: the same inputs go through the same calls)."""
+    key = (T_cl.tobytes(), T_cr.tobytes())
+    hit = _RIG_INVERSES.get(key)
+    if hit is None:
+        T_lr = np.linalg.inv(T_cl) @ T_cr
+        if len(_RIG_INVERSES) > 64:
+            _RIG_INVERSES.clear()
+        R_rl = np.linalg.inv(T_lr)[:3, :3]
+        T_lr.setflags(write=False)
+        R_rl.setflags(write=False)
+        hit = _RIG_INVERSES[key] = (T_lr, R_rl)
+    return hit
 
 
 def labels_to_kitti(labels: Labels, T_camera_radar: np.ndarray, P2: np.ndarray,
@@ -658,13 +684,13 @@ def labels_to_kitti(labels: Labels, T_camera_radar: np.ndarray, P2: np.ndarray,
     ``score`` defaults to 1 (ground truth), ``occluded`` to 0 when the labels carry none.
     """
     T_cl = _default_T_camera_lidar() if T_camera_lidar is None else np.asarray(T_camera_lidar, np.float64)
-    T_lr = np.linalg.inv(T_cl) @ np.asarray(T_camera_radar, np.float64)
+    T_lr, R_rl = _lidar_from_radar(T_cl, np.asarray(T_camera_radar, np.float64))
     k = len(labels)
     size = np.asarray(labels.size, np.float64).reshape(k, 3)
     l, w, h = size[:, 0], size[:, 1], size[:, 2]
     centre_l = apply_T(T_lr, np.asarray(labels.center, np.float64).reshape(k, 3))
     bottom_l = centre_l - np.outer(h / 2, [0.0, 0.0, 1.0])
-    yaw_l = _lidar_yaw(np.asarray(labels.yaw, np.float64).reshape(k), np.linalg.inv(T_lr)[:3, :3])
+    yaw_l = _lidar_yaw(np.asarray(labels.yaw, np.float64).reshape(k), R_rl)
     dims = np.column_stack([h, w, l])
     location = apply_T(T_cl, bottom_l)
     rotation = -yaw_l - np.pi / 2
