@@ -227,11 +227,11 @@ class EmbreeCaster(RayCaster):
                     ang = np.arccos(np.clip((v @ axis) / np.maximum(dist, 1e-300), -1.0, 1.0))
                     reach = half + np.arcsin(np.minimum(radii / np.maximum(dist, 1e-300), 1.0))
                     near &= (dist <= radii) | (ang <= reach)
-        for a in np.flatnonzero(near):
+        for a in near.nonzero()[0]:
             if dist[a] <= radii[a]:  # origin inside the sphere
                 idx = self._box_candidates(a, origin, d) if box else np.arange(len(d))
             else:  # cone test, one float32 mat-vec ((N,3)@(3,A) is oddly slow in OpenBLAS)
-                idx = np.flatnonzero(d32 @ (v[a] / dist[a]).astype(np.float32) >= self._cos_cone(radii[a] / dist[a]))
+                idx = (d32 @ (v[a] / dist[a]).astype(np.float32) >= self._cos_cone(radii[a] / dist[a])).nonzero()[0]
             yield a, idx[best[idx] >= dist[a] - radii[a]]
 
     def _box_candidates(self, a: int, origin: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -262,6 +262,8 @@ class EmbreeCaster(RayCaster):
         # float64 distances and the nearest actor hit of every ray are then found in one pass over
         # all actors' hits (the first actor on an exact tie).
         parts = []  # per actor: (actor, rays, Embree result, body-frame origin(s), body-frame directions)
+        tfar32 = _tfar32(best)  # best does not change in this loop: the limits of every ray at once
+        origin32 = np.empty((len(d), 3), np.float32) if single else None  # one origin, repeated per actor
         for a, idx in self._actor_candidates(o, d, single, best, d32):
             if idx.size == 0:
                 continue
@@ -269,16 +271,21 @@ class EmbreeCaster(RayCaster):
             R, p = T[:3, :3], T[:3, 3]
             ob = (o[0] - p) @ R if single else (o[idx] - p) @ R  # body frame: x_b = R^T (x - p)
             db = d[idx] @ R
-            ob32 = np.broadcast_to(ob.astype(np.float32), db.shape)
-            r = self._actor_scenes[a].run(ob32, db.astype(np.float32), dists=_tfar32(best[idx]), output=1)
-            parts.append((a, idx, r, np.broadcast_to(ob, db.shape) if single else ob, db))
+            if single:
+                ob32 = origin32[:len(idx)]
+                ob32[:] = ob.astype(np.float32)
+            else:
+                ob32 = ob.astype(np.float32)
+            r = self._actor_scenes[a].run(ob32, db.astype(np.float32), dists=tfar32[idx], output=1)
+            parts.append((a, idx, r, ob, db))
         if not parts:
             return
-        actor = np.concatenate([np.full(len(idx), a) for a, idx, *_ in parts])
+        counts = [len(idx) for _, idx, *_ in parts]
+        actor = np.repeat([a for a, *_ in parts], counts)
         rows = np.concatenate([p[1] for p in parts])
         face = np.concatenate([p[2]["primID"] for p in parts])
         tfar = np.concatenate([p[2]["tfar"] for p in parts])
-        ob = np.concatenate([p[3] for p in parts])
+        ob = np.repeat(np.stack([p[3] for p in parts]), counts, axis=0) if single else np.concatenate([p[3] for p in parts])
         db = np.concatenate([p[4] for p in parts])
         h = np.flatnonzero(face >= 0)
         actor, rows, face, ob, db = actor[h], rows[h], face[h], ob[h], db[h]

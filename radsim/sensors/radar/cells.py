@@ -220,8 +220,9 @@ class CellGrid:
             return np.bincount(rg, weights=v, minlength=n_k)
 
         wc, wd = w[in_cell], w[in_dom]
-        cw, dw = csum(wc), dsum(wd)
-        cxyz = np.column_stack([csum(wc * x[in_cell]), csum(wc * y[in_cell]), csum(wc * z[in_cell])]) / cw[:, None]
+        cw = csum(wc)
+        cwxyz = [csum(wc * x[in_cell]), csum(wc * y[in_cell]), csum(wc * z[in_cell])]
+        cxyz = np.column_stack(cwxyz) / cw[:, None]
         if v_point is not None:
             vp = v_point[src_cell]
             cell_v_point = np.column_stack([csum(wc * vp[:, i]) for i in range(3)]) / cw[:, None]
@@ -231,7 +232,18 @@ class CellGrid:
         else:
             cell_v_point = None
         body = np.asarray(body_xyz, dtype=np.float64)[src_dom]
-        true_xyz = np.column_stack([dsum(wd * x[in_dom]), dsum(wd * y[in_dom]), dsum(wd * z[in_dom])]) / dw[:, None]
+        # Most cells hold one (cell, object) group: its dominant group's returns are the cell's own,
+        # in the same order, so their sums are the same numbers. Only cells of several groups are
+        # summed again (bincount adds each bin's values in input order).
+        several = np.diff(np.append(cstart, len(gstart)))[kept] > 1
+        dw, dwxyz = cw.copy(), [v.copy() for v in cwxyz]
+        m = np.flatnonzero(several[rg])  # returns of the dominant groups of those cells
+        if len(m):
+            rgm, wdm, dm = rg[m], wd[m], in_dom[m]
+            dw[several] = np.bincount(rgm, weights=wdm, minlength=n_k)[several]
+            for v, coord in zip(dwxyz, (x, y, z)):
+                v[several] = np.bincount(rgm, weights=wdm * coord[dm], minlength=n_k)[several]
+        true_xyz = np.column_stack(dwxyz) / dw[:, None]
         body_cell = np.column_stack([dsum(wd * body[:, i]) for i in range(3)]) / dw[:, None]
         # the first return of each dominant group (instance and object are shared; STATIC cells
         # take the object of their first return), whatever order the sort left equal keys in

@@ -40,7 +40,7 @@ _SPAN_M = 1.0e4  # metres per group on the sort axis (longer than any range)
 def beam_key(d_bin, a_bin, e_bin) -> np.ndarray:
     """One int64 per (Doppler, azimuth, elevation) cell: the column of range cells a CFAR trains on."""
     def field(b):
-        return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)
+        return np.minimum(np.maximum(np.asarray(b, np.int64) + _HALF, 0), _FIELD - 1)  # clip, without its overhead
 
     return (field(d_bin) * _FIELD + field(a_bin)) * _FIELD + field(e_bin)
 
@@ -70,24 +70,38 @@ class _Axis:
         """Search keys of positions ``x`` (K, Q) in groups ``gi`` (Q,)."""
         return gi * _SPAN_M + 0.5 * _SPAN_M + x
 
-    def sums(self, gi: np.ndarray, needle: np.ndarray):
+    def sums(self, gi: np.ndarray, needle: np.ndarray, rows_sorted: bool = False):
         """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) whose key is at most
-        ``needle`` (K, Q, from :meth:`needles`), in one search.
+        ``needle`` (K, Q, from :meth:`needles`); ``rows_sorted``: each row of ``needle`` is
+        non-decreasing (searched row by row, as it is; otherwise the needles are sorted first).
 
         A group without entries sums to exactly 0 (``c[i1] - c[i0]`` with ``i1 = i0``): only the
         queries of groups with entries are searched (while the sums are finite, as they are)."""
-        out_c, out_cx = np.zeros(needle.shape), np.zeros(needle.shape)
         i0 = self.first[gi]
-        if np.isfinite(self.c[-1]) and np.isfinite(self.cx[-1]):
-            has = np.flatnonzero(self.first[gi + 1] > i0)
-        else:  # an inf or NaN entry: differences of equal prefix sums are not 0
-            has = np.arange(len(gi))
+        if not (np.isfinite(self.c[-1]) and np.isfinite(self.cx[-1])):
+            has = None  # an inf or NaN entry: differences of equal prefix sums are not 0, search all
+        else:
+            has = self.first[gi + 1] > i0
+            has = None if has.all() else np.flatnonzero(has)
+        if has is None:  # (the common case for the ramps: every query's group has entries)
+            i1 = self._search(needle, rows_sorted)
+            return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
+        out_c, out_cx = np.zeros(needle.shape), np.zeros(needle.shape)
         if len(has):
             i0 = i0[has]
-            i1 = searchsorted_many(self.key, needle[:, has], side="right")
+            i1 = self._search(needle[:, has], rows_sorted)
             out_c[:, has] = self.c[i1] - self.c[i0]
             out_cx[:, has] = self.cx[i1] - self.cx[i0]
         return out_c, out_cx
+
+    def _search(self, needle: np.ndarray, rows_sorted: bool) -> np.ndarray:
+        """Number of entries with keys at most each needle (K, Q)."""
+        if not rows_sorted:
+            return searchsorted_many(self.key, needle, side="right")
+        i1 = np.empty(needle.shape, np.intp)
+        for k, row in enumerate(needle):  # a loop over the (four) window edges
+            i1[k] = np.searchsorted(self.key, row, side="right")
+        return i1
 
 
 @dataclass
@@ -121,12 +135,14 @@ class InterferenceMap:
                    _Axis.build(np.concatenate([g[sp], g[sp]]), np.concatenate([lo[sp], hi[sp]]),
                                np.concatenate([w, -w]), len(groups)), g)
 
-    def group_index(self, beam: np.ndarray) -> np.ndarray:
-        """Row of ``groups`` of each beam key, -1 for a beam with no returns."""
+    def group_index(self, beam: np.ndarray, beam_sorted: bool = False) -> np.ndarray:
+        """Row of ``groups`` of each beam key, -1 for a beam with no returns (``beam_sorted``:
+        the keys are in ascending order, searched as they are)."""
         beam = np.asarray(beam, np.int64)
         if len(self.groups) == 0:
             return np.full(beam.shape, -1, np.int64)
-        gi = np.minimum(searchsorted_many(self.groups, beam), len(self.groups) - 1)
+        gi = np.searchsorted(self.groups, beam) if beam_sorted else searchsorted_many(self.groups, beam)
+        gi = np.minimum(gi, len(self.groups) - 1)
         return np.where(self.groups[gi] == beam, gi, -1)
 
     def below(self, beam: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -134,19 +150,29 @@ class InterferenceMap:
         (Q,) or (K, Q) for K ranges per query."""
         return self.below_in(self.group_index(beam), x)
 
-    def below_in(self, gi: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """:meth:`below` by group row ``gi`` (:meth:`group_index`; -1: no returns, power 0)."""
+    def below_in(self, gi: np.ndarray, x: np.ndarray, rows_sorted: bool = False) -> np.ndarray:
+        """:meth:`below` by group row ``gi`` (:meth:`group_index`; -1: no returns, power 0);
+        ``rows_sorted``: the queries are in ascending group order and each row of ``x`` is
+        non-decreasing within a group (then no sort is needed to search them fast)."""
         x = np.asarray(x, dtype=np.float64)
         x2 = np.atleast_2d(x)
+        known = gi >= 0
+        if known.all():
+            p, cw, cwa = self._sums(gi, x2, rows_sorted)
+            return (p + x2 * cw - cwa).reshape(x.shape)
         out = np.zeros(x2.shape)
-        q = np.flatnonzero(gi >= 0)  # queries in beams without returns need no search
+        q = np.flatnonzero(known)  # queries in beams without returns need no search
         if len(q):
             g, xq = gi[q], x2[:, q]
-            needle = _Axis.needles(g, xq)
-            p, _ = self.points.sums(g, needle)
-            cw, cwa = self.ramps.sums(g, needle)
+            p, cw, cwa = self._sums(g, xq, rows_sorted)
             out[:, q] = p + xq * cw - cwa
         return out.reshape(x.shape)
+
+    def _sums(self, g, x, rows_sorted):
+        needle = _Axis.needles(g, x)
+        p, _ = self.points.sums(g, needle, rows_sorted)
+        cw, cwa = self.ramps.sums(g, needle, rows_sorted)
+        return p, cw, cwa
 
     def window(self, beam: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
         """Power of each query's group in the range window ``(x0, x1]`` (0 where ``x1 <= x0``)."""
@@ -173,14 +199,28 @@ class CellAveragingCfar:
         r_bin = np.asarray(r_bin, np.int64)
         if not self.on or imap is None or len(r_bin) == 0:
             return np.ones(len(r_bin))
+        # The queries are answered in (beam, range) order: then every window edge is a sorted row
+        # of positions per beam, which searches several times faster than scattered ones (each
+        # query's numbers are the same in any order; they are put back at the end).
+        beam = np.asarray(beam, np.int64)
+        r0 = int(r_bin.min())
+        span = int(r_bin.max()) - r0 + 1
+        if beam.max(initial=0) < np.iinfo(np.int64).max // (2 * span) and beam.min(initial=0) >= 0:
+            order = np.argsort(beam * span + (r_bin - r0))
+        else:
+            order = np.lexsort((r_bin, beam))
+        r_bin = r_bin[order]
+        gi = imap.group_index(beam[order], beam_sorted=True) if group is None else np.asarray(group)[order]
         n, g, res = self.n, self.g, self.res
         n_left = np.minimum(np.maximum(r_bin - g, 0), n)
         # the four window edges in one lookup: left (lo, hi], right (lo, hi]
         edges = np.stack([np.maximum(r_bin - g - n, 0), np.maximum(r_bin - g, 0), r_bin + g + 1,
                           r_bin + g + n + 1]) * res
-        b = imap.below_in(imap.group_index(beam) if group is None else group, edges)
+        b = imap.below_in(gi, edges, rows_sorted=True)
         left = np.where(edges[1] > edges[0], b[1] - b[0], 0.0)
-        return 1.0 + (left + b[3] - b[2]) / (n_left + n)
+        out = np.empty(len(r_bin))
+        out[order] = 1.0 + (left + b[3] - b[2]) / (n_left + n)
+        return out
 
 
 __all__ = ["CellAveragingCfar", "InterferenceMap", "beam_key"]
