@@ -11,7 +11,14 @@ applied for ``f`` times as long is ``scale_motion(T, f) = se3_exp(f * se3_log(T)
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import RigidTransform, Rotation
+
+
+def _transform():
+    """``scipy.spatial.transform`` (imported on first use: importing ``scipy.spatial`` costs
+    0.3-0.8 s, which every process importing radsim would pay even if it never rotates anything)."""
+    from scipy.spatial import transform
+
+    return transform
 
 
 def make_T(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
@@ -63,20 +70,20 @@ def rotate(T: np.ndarray, vectors: np.ndarray) -> np.ndarray:
 
 def T_from_xyz_rpy(xyz, rpy) -> np.ndarray:
     """Transform from a translation and roll/pitch/yaw (extrinsic x-y-z = intrinsic z-y'-x'')."""
-    R = Rotation.from_euler("ZYX", np.asarray(rpy, dtype=np.float64)[..., ::-1]).as_matrix()
+    R = _transform().Rotation.from_euler("ZYX", np.asarray(rpy, dtype=np.float64)[..., ::-1]).as_matrix()
     return make_T(R, xyz)
 
 
 def T_from_vec6(vec: np.ndarray) -> np.ndarray:
     """``[tx, ty, tz, rx, ry, rz]`` (translation, rotation vector) -> 4x4."""
     vec = np.asarray(vec, dtype=np.float64)
-    return make_T(Rotation.from_rotvec(vec[..., 3:]).as_matrix(), vec[..., :3])
+    return make_T(_transform().Rotation.from_rotvec(vec[..., 3:]).as_matrix(), vec[..., :3])
 
 
 def vec6_from_T(T: np.ndarray) -> np.ndarray:
     """4x4 -> ``[tx, ty, tz, rx, ry, rz]`` (translation, rotation vector)."""
     T = np.asarray(T, dtype=np.float64)
-    rv = Rotation.from_matrix(T[..., :3, :3]).as_rotvec()
+    rv = _transform().Rotation.from_matrix(T[..., :3, :3]).as_rotvec()
     return np.concatenate([T[..., :3, 3], rv], axis=-1)
 
 
@@ -86,7 +93,7 @@ def relative_pose_error(T_est: np.ndarray, T_gt: np.ndarray) -> tuple[np.ndarray
     trans = np.linalg.norm(E[..., :3, 3], axis=-1)
     # the rotation angle via the rotation vector: arccos((trace - 1) / 2) cannot resolve angles
     # below ~1e-8 rad in float64
-    return trans, Rotation.from_matrix(E[..., :3, :3]).magnitude()
+    return trans, _transform().Rotation.from_matrix(E[..., :3, :3]).magnitude()
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -148,7 +155,7 @@ def se3_log(T: np.ndarray) -> np.ndarray:
     T = np.asarray(T, dtype=np.float64)
     if T.ndim == 3 and len(T) == 0:
         return np.zeros((0, 6))
-    return RigidTransform.from_matrix(T).as_exp_coords()
+    return _transform().RigidTransform.from_matrix(T).as_exp_coords()
 
 
 def scale_motion(T: np.ndarray, factor: float) -> np.ndarray:
@@ -160,7 +167,7 @@ def scale_motion(T: np.ndarray, factor: float) -> np.ndarray:
     T = np.asarray(T, dtype=np.float64)
     if T.ndim == 3 and len(T) == 0:
         return T.copy()
-    return RigidTransform.from_exp_coords(se3_log(T) * factor).as_matrix()
+    return _transform().RigidTransform.from_exp_coords(se3_log(T) * factor).as_matrix()
 
 
 def point_velocity(v_origin: np.ndarray, omega: np.ndarray, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
