@@ -36,6 +36,13 @@ def make_T(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarr
 def inv_T(T: np.ndarray) -> np.ndarray:
     """Inverse of rigid transforms (uses R^T, never a general matrix inverse)."""
     T = np.asarray(T, dtype=np.float64)
+    if T.shape == (4, 4):  # one pose (the common call): the same numbers without make_T's broadcasting
+        Rt = T[:3, :3].T
+        out = np.zeros((4, 4))
+        out[:3, :3] = Rt
+        out[:3, 3] = -np.einsum("ij,j->i", Rt, T[:3, 3])
+        out[3, 3] = 1.0
+        return out
     R = T[..., :3, :3]
     Rt = np.swapaxes(R, -1, -2)
     return make_T(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))

@@ -94,33 +94,38 @@ class SceneSensor:
         T_act, v_act, w_act, speed, station = self.pose_actors(t)
         hits = self.caster.cast(origins, directions, max_range=max_range)
         ray = np.flatnonzero(hits.hit)
-        d = directions[ray]
-        o = origins[ray] if np.ndim(origins) == 2 else np.asarray(origins)
+        # rows of 2-D arrays are gathered with take: the same elements as fancy indexing, several
+        # times faster in numpy 2 (7 vs 50 us for 5000 rows of 3)
+        d = directions.take(ray, axis=0)
+        o = np.asarray(origins).take(ray, axis=0) if np.ndim(origins) == 2 else np.asarray(origins)
         dist = hits.distance[ray]
         actor = hits.actor[ray]
         gface = self._face_offset[actor + 1] + hits.face[ray]
         obj = hits.object_index[ray]
+        normal = hits.normal.take(ray, axis=0)
         if not kinematics:  # the lidar needs distances, normals and materials only
-            return SceneHits(ray, d, None, dist, hits.normal[ray], obj, actor, self._material[gface], None, None, None)
+            return SceneHits(ray, d, None, dist, normal, obj, actor, self._material[gface], None, None, None)
         point = o + dist[:, None] * d
         H = len(ray)
         vel = np.zeros((H, 3))
         micro = np.zeros((H, 3))
         body = point.copy()
         objects = self.scenario.objects
-        labelled_static = (actor < 0) & (objects.track_id[obj] >= 0)
-        if labelled_static.any():
-            body[labelled_static] = apply_T(self._T_object_world[obj[labelled_static]], point[labelled_static])
-        on_actor = actor >= 0
-        if on_actor.any():
+        labelled_static = np.flatnonzero((actor < 0) & (objects.track_id[obj] >= 0))
+        if len(labelled_static):
+            body[labelled_static] = apply_T(self._T_object_world.take(obj[labelled_static], axis=0),
+                                            point.take(labelled_static, axis=0))
+        on_actor = np.flatnonzero(actor >= 0)
+        if len(on_actor):
             a = actor[on_actor]
-            Ta = T_act[a]
-            rel = point[on_actor] - Ta[:, :3, 3]
-            vel[on_actor] = v_act[a] + np.einsum("nij,nj->ni", skew(w_act)[a], rel)  # v + w x rel
-            body[on_actor] = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
+            Ta = T_act.take(a, axis=0)
+            rel = point.take(on_actor, axis=0) - Ta[:, :3, 3]
+            vel[on_actor] = v_act.take(a, axis=0) + np.einsum("nij,nj->ni", skew(w_act).take(a, axis=0), rel)  # v + w x rel
+            body_on = np.einsum("nji,nj->ni", Ta[:, :3, :3], rel)  # R^T (p - o)
+            body[on_actor] = body_on
             spin, phase, rate = self.scenario.micro_motion(speed, station)
-            micro[on_actor] = self._micro(a, Ta, body[on_actor], gface[on_actor], spin[a], phase[a], rate[a])
-        return SceneHits(ray, d, point, dist, hits.normal[ray], obj, actor, self._material[gface], vel, micro, body)
+            micro[on_actor] = self._micro(a, Ta, body_on, gface[on_actor], spin[a], phase[a], rate[a])
+        return SceneHits(ray, d, point, dist, normal, obj, actor, self._material[gface], vel, micro, body)
 
     def _micro(self, a, Ta, body, gface, spin, phase, phase_rate):
         """World-frame extra velocity of wheel and leg hits (per hit: actor ``a``, its pose, the
@@ -179,14 +184,15 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
     # only actor hits move (static ones have zero velocity and micro-motion)
     on = np.flatnonzero(hits.actor >= 0)
     v_r = -(u @ v_radar_world)
-    v_r[on] += np.einsum("ij,ij->i", hits.velocity[on], u[on])
+    u_on, v_on = u.take(on, axis=0), hits.velocity.take(on, axis=0)  # (take: see SceneSensor.cast)
+    v_r[on] += np.einsum("ij,ij->i", v_on, u_on)
     micro = np.zeros(len(v_r))
-    micro[on] = np.einsum("ij,ij->i", hits.micro_velocity[on], u[on])
+    micro[on] = np.einsum("ij,ij->i", hits.micro_velocity.take(on, axis=0), u_on)
     velocity = np.zeros_like(hits.velocity)
-    velocity[on] = hits.velocity[on] @ R
+    velocity[on] = v_on @ R
     objects = sensor.scenario.objects
     return RadarReturns(
-        xyz=hits.distance[:, None] * directions[hits.ray],
+        xyz=hits.distance[:, None] * directions.take(hits.ray, axis=0),
         v_r=v_r,
         instance=sensor._instance[hits.object_index],
         object_index=hits.object_index,
@@ -194,7 +200,7 @@ def radar_returns(sensor: SceneSensor, t: float, T_world_radar: np.ndarray, v_ra
         cos_incidence=np.abs(np.einsum("ij,ij->i", hits.normal, u)),
         normal=hits.normal @ R,
         body_xyz=hits.body_point,
-        cls=objects.cls[hits.object_index],
+        cls=objects.cls.take(hits.object_index),
         micro_v_r=micro,
         velocity=velocity,
         ray_az_step=np.deg2rad(rays.az_step_deg),

@@ -31,6 +31,9 @@ import numpy as np
 
 from .base import RayCaster, RayHits, TriangleScene, face_planes
 
+# Rows of 2-D arrays are gathered with ``a.take(rows, axis=0)``: the same elements as ``a[rows]``,
+# several times faster in numpy 2 (measured 7 vs 50 us for 5000 rows of 3).
+
 # Rays nearly parallel to the hit plane keep Embree's float32 distance (the plane solve divides by n.d).
 _MIN_COS = 1e-6
 # Embree's "no limit" tfar (float32 max is 3.4e38).
@@ -60,7 +63,7 @@ def _plane_hits(r: dict, planes: np.ndarray, o: np.ndarray, d: np.ndarray, singl
     Returns ``(hit, face, t, n, nd)`` over all rays (``face`` 0 and ``t`` meaningless on misses)."""
     hit = r["geomID"] >= 0
     face = np.where(hit, r["primID"], 0)
-    t, n, nd = _plane_distance(planes[face], o, d, r["tfar"], single)
+    t, n, nd = _plane_distance(planes.take(face, axis=0), o, d, r["tfar"], single)
     return hit, face, t, n, nd
 
 
@@ -202,8 +205,8 @@ class EmbreeCaster(RayCaster):
         o_c = o[0]  # any origin serves (rho at most twice the smallest); cheaper than a bounding box
         rho = float(np.sqrt(np.einsum("ij,ij->i", o - o_c, o - o_c).max()))
         for a, pre in self._candidates_one_origin(o_c, d, d32, centers, radii + rho, best, box=False):
-            v = centers[a] - o[pre]
-            tc = np.einsum("ij,ij->i", v, d[pre])
+            v = centers[a] - o.take(pre, axis=0)
+            tc = np.einsum("ij,ij->i", v, d.take(pre, axis=0))
             miss2 = np.einsum("ij,ij->i", v, v) - tc * tc
             yield a, pre[(miss2 <= radii[a] ** 2) & (tc >= -radii[a]) & (tc - radii[a] <= best[pre])]
 
@@ -269,8 +272,8 @@ class EmbreeCaster(RayCaster):
                 continue
             T = self.actor_poses[a]
             R, p = T[:3, :3], T[:3, 3]
-            ob = (o[0] - p) @ R if single else (o[idx] - p) @ R  # body frame: x_b = R^T (x - p)
-            db = d[idx] @ R
+            ob = (o[0] - p) @ R if single else (o.take(idx, axis=0) - p) @ R  # body frame: x_b = R^T (x - p)
+            db = d.take(idx, axis=0) @ R
             if single:
                 ob32 = origin32[:len(idx)]
                 ob32[:] = ob.astype(np.float32)
@@ -288,8 +291,8 @@ class EmbreeCaster(RayCaster):
         ob = np.repeat(np.stack([p[3] for p in parts]), counts, axis=0) if single else np.concatenate([p[3] for p in parts])
         db = np.concatenate([p[4] for p in parts])
         h = np.flatnonzero(face >= 0)
-        actor, rows, face, ob, db = actor[h], rows[h], face[h], ob[h], db[h]
-        t, n, nd = _plane_distance(self._actor_planes_all[self._actor_face_start[actor] + face], ob, db, tfar[h],
+        actor, rows, face, ob, db = actor[h], rows[h], face[h], ob.take(h, axis=0), db.take(h, axis=0)
+        t, n, nd = _plane_distance(self._actor_planes_all.take(self._actor_face_start[actor] + face, axis=0), ob, db, tfar[h],
                                    single=False)
         better = np.flatnonzero(t < best[rows])
         k = better[np.argsort(rows[better], kind="stable")]  # by ray, in actor order (nearly sorted: fast)
@@ -306,7 +309,7 @@ class EmbreeCaster(RayCaster):
         hits.object_index[r] = self._actor_object[actor[k]]
         hits.face[r] = face[k]
         hits.actor[r] = actor[k]
-        n_world = np.einsum("kij,kj->ki", self._actor_rotations()[actor[k]], n[k])
+        n_world = np.einsum("kij,kj->ki", self._actor_rotations().take(actor[k], axis=0), n.take(k, axis=0))
         hits.normal[r] = _against(n_world, nd[k])
 
     def _cast_actors_merged(self, o, o_s, d, d32, single, best, hits):

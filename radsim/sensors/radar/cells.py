@@ -224,14 +224,14 @@ class CellGrid:
         cwxyz = [csum(wc * x[in_cell]), csum(wc * y[in_cell]), csum(wc * z[in_cell])]
         cxyz = np.column_stack(cwxyz) / cw[:, None]
         if v_point is not None:
-            vp = v_point[src_cell]
+            vp = v_point.take(src_cell, axis=0)  # (take: the rows of a[rows], several times faster)
             cell_v_point = np.column_stack([csum(wc * vp[:, i]) for i in range(3)]) / cw[:, None]
         elif need_v_point:  # the cell's velocity along its line of sight: exact for static cells
             u = cxyz / np.linalg.norm(cxyz, axis=1, keepdims=True)
             cell_v_point = u * (csum(wc * v_true[in_cell]) / cw + u @ v_sensor)[:, None]
         else:
             cell_v_point = None
-        body = np.asarray(body_xyz, dtype=np.float64)[src_dom]
+        body = np.asarray(body_xyz, dtype=np.float64).take(src_dom, axis=0)
         # Most cells hold one (cell, object) group: its dominant group's returns are the cell's own,
         # in the same order, so their sums are the same numbers. Only cells of several groups are
         # summed again (bincount adds each bin's values in input order).

@@ -89,7 +89,7 @@ class _Axis:
         out_c, out_cx = np.zeros(needle.shape), np.zeros(needle.shape)
         if len(has):
             i0 = i0[has]
-            i1 = self._search(needle[:, has], rows_sorted)
+            i1 = self._search(needle.take(has, axis=1), rows_sorted)
             out_c[:, has] = self.c[i1] - self.c[i0]
             out_cx[:, has] = self.cx[i1] - self.cx[i0]
         return out_c, out_cx
@@ -163,7 +163,7 @@ class InterferenceMap:
         out = np.zeros(x2.shape)
         q = np.flatnonzero(known)  # queries in beams without returns need no search
         if len(q):
-            g, xq = gi[q], x2[:, q]
+            g, xq = gi[q], x2.take(q, axis=1)
             p, cw, cwa = self._sums(g, xq, rows_sorted)
             out[:, q] = p + xq * cw - cwa
         return out.reshape(x.shape)

@@ -56,8 +56,7 @@ class GhostModel:
         R, t = T_rw[:3, :3], T_rw[:3, 3]
         dmin = c.ghost_min_plane_distance_m
         # planes in the radar frame, stacked: (L, 3) normals etc., (L,) linear losses
-        n_w, p0_w, ctr_w, along_w, up_w, half, loss_db = self._plane_stack(planes)
-        loss = 10.0 ** (-np.where(np.isnan(loss_db), c.ghost_loss_db, loss_db) / 10.0)
+        n_w, p0_w, ctr_w, along_w, up_w, half, loss = self._plane_stack(planes)
         # A ghost's expected SNR is at most LoopGain * rcs * loss / |P'|^4 (antenna gain <= 1):
         # candidates below the SNR of Pd = 1e-6 are skipped (~1e-6 ghosts lost per candidate).
         min_snr = self.min_snr
@@ -67,7 +66,7 @@ class GhostModel:
         src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)
         if len(src) == 0:
             return None
-        P_all = cells.xyz[src]
+        P_all = cells.xyz.take(src, axis=0)
         v_s = cells.v_sensor if cells.v_sensor is not None else np.zeros(3)
         n = n_w @ R.T
         p0 = p0_w @ R.T + t
@@ -93,31 +92,39 @@ class GhostModel:
         # |P'|^2 = |P - S'|^2 = |P|^2 + 4 s0 sP, with S' = -2 s0 n the radar's mirror image
         r2 = np.einsum("ik,ik->i", P_all, P_all)
         R2g = r2[:, None] + 4.0 * s0 * S
-        ci, li = np.nonzero((S * np.sign(s0) >= dmin) & (strength[src][:, None] * (loss / loss_max) >= min_snr * R2g ** 2))
+        # (cell, plane) pairs, row-major as np.nonzero gives them; matrices are read at the flat
+        # index with take (the same elements as S[ci, li], several times faster in numpy 2)
+        pair = np.flatnonzero((S * np.sign(s0) >= dmin) & (strength[src][:, None] * (loss / loss_max) >= min_snr * R2g ** 2))
         # specular point lam * P' with lam = s0 / (s0 + sP), inside the patch; in-plane coordinates
         # of P' are those of P (P' - P is along n). Tested on the pairs left (about a sixth).
-        lam = s0[li] / (s0[li] + S[ci, li])
-        on = np.abs(lam * (P_all @ along.T)[ci, li] - np.einsum("lk,lk->l", ctr, along)[li]) <= half[li, 0]
-        on &= np.abs(lam * (P_all @ up.T)[ci, li] - np.einsum("lk,lk->l", ctr, up)[li]) <= half[li, 1]
-        ci, li = ci[on], li[on]
+        ci = pair // S.shape[1]
+        li = pair - ci * S.shape[1]
+        s0l = s0[li]
+        lam = s0l / (s0l + S.take(pair))
+        on = np.abs(lam * (P_all @ along.T).take(pair) - np.einsum("lk,lk->l", ctr, along)[li]) <= half[:, 0][li]
+        on &= np.abs(lam * (P_all @ up.T).take(pair) - np.einsum("lk,lk->l", ctr, up)[li]) <= half[:, 1][li]
+        on = np.flatnonzero(on)
+        pair, ci, li = pair[on], ci[on], li[on]
         if len(ci) == 0:
             return None
-        nl = n[li]
-        P = P_all[ci]
-        img = P - 2.0 * S[ci, li][:, None] * nl
+        nl = n.take(li, axis=0)
+        P = P_all.take(ci, axis=0)
+        img = P - 2.0 * S.take(pair)[:, None] * nl
         keep = np.ones(len(ci), bool)
         if c.has_fov_limits:
-            rg = np.sqrt(R2g[ci, li])
+            rg = np.sqrt(R2g.take(pair))
             keep &= ((rg >= c.range_min_m) & (rg <= c.range_max_m) & (img[:, 0] >= self._cos_az_fov *
                      np.hypot(img[:, 0], img[:, 1])) & (np.abs(img[:, 2]) <= self._sin_el_fov * rg))
         k = np.flatnonzero(keep)
         if len(k) == 0:
             return None
-        rows, img, P, nl, s0k, lossk = src[ci[k]], img[k], P[k], nl[k], s0[li[k]], loss[li[k]]
+        if len(k) < len(keep):
+            img, P, nl = img.take(k, axis=0), P.take(k, axis=0), nl.take(k, axis=0)
+        rows, s0k, lossk = src[ci[k]], s0[li[k]], loss[li[k]]
         rg = np.linalg.norm(img, axis=1)
         d = P + 2.0 * s0k[:, None] * nl  # from the radar's mirror image (-2 s0 n) to P
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        v_true = np.einsum("ik,ik->i", d, cells.v_point[rows]) - (img / rg[:, None]) @ v_s
+        v_true = np.einsum("ik,ik->i", d, cells.v_point.take(rows, axis=0)) - (img / rg[:, None]) @ v_s
         rcs = cells.rcs[rows] * lossk
         snr = self.loop_gain * rcs / rg ** 4 * self.antenna.gain_at(img[:, 0], img[:, 1], img[:, 2], rg)
         v_meas = alias(v_true, c.v_max_mps) if c.has_aliasing else v_true
@@ -130,15 +137,15 @@ class GhostModel:
     def _plane_stack(self, planes: list[ReflectingPlane]):
         """World-frame (L, 3) unit normals, points, centres, unit along vectors (made exactly
         orthogonal to the normals), up vectors (normal x along), (L, 2) half extents and (L,)
-        losses in dB (NaN: the radar's default).
+        linear two-way losses (the plane's own ``loss_db``, else the radar's ``ghost_loss_db``).
 
         Stacked once per planes list: a scenario's planes are the same every scan, and stacking
-        tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the key holds
+        tens of them cost ~0.1 ms a scan. Keyed on the plane objects' identities (the cache holds
         the planes, so an id cannot be reused); planes edited in place are not noticed.
         """
-        key = tuple(planes)
+        ids = tuple(map(id, planes))
         cached = self._plane_cache
-        if cached is None or len(cached[0]) != len(key) or any(a is not b for a, b in zip(cached[0], key)):
+        if cached is None or cached[0] != ids:
             stack = [np.stack([np.asarray(getattr(pl, name), dtype=np.float64) for pl in planes])
                      for name in ("normal", "point", "center", "along", "half_extent")]
             n, along = stack[0], stack[3]
@@ -146,8 +153,9 @@ class GhostModel:
             along -= np.einsum("lk,lk->l", along, n)[:, None] * n  # exactly in the plane
             along /= np.linalg.norm(along, axis=1, keepdims=True)
             stack.insert(4, np.cross(n, along))  # up: the patch's second in-plane axis
-            stack.append(np.array([np.nan if pl.loss_db is None else float(pl.loss_db) for pl in planes]))
-            self._plane_cache = cached = (key, stack)
+            loss_db = np.array([np.nan if pl.loss_db is None else float(pl.loss_db) for pl in planes])
+            stack.append(10.0 ** (-np.where(np.isnan(loss_db), self.config.ghost_loss_db, loss_db) / 10.0))
+            self._plane_cache = cached = (ids, stack, list(planes))
         return cached[1]
 
 

@@ -188,12 +188,13 @@ class RadarModel:
             hit = np.ones(len(snr), bool)
             snr_meas = snr_local = snr.copy()
         idx = np.flatnonzero(hit)
-        xyz, rg, az, el, v = self.noise(cells.xyz[idx], cells.v[idx], snr_local[idx], rng)
+        # rows of 2-D arrays with take: the same as a[idx], several times faster in numpy 2
+        xyz, rg, az, el, v = self.noise(cells.xyz.take(idx, axis=0), cells.v[idx], snr_local[idx], rng)
         snr_db = 10.0 * np.log10(snr_meas[idx])
         return RadarDetections(
             xyz=xyz, rcs_dbsm=self._measured_rcs_db(snr_db, rg, az, el), v_r=v, instance=cells.instance[idx],
-            true_xyz=cells.true_xyz[idx], body_xyz=cells.body_xyz[idx], snr_db=snr_db, true_v_r=cells.true_v[idx],
-            object_index=cells.object_index[idx], n_returns=cells.n_returns[idx])
+            true_xyz=cells.true_xyz.take(idx, axis=0), body_xyz=cells.body_xyz.take(idx, axis=0), snr_db=snr_db,
+            true_v_r=cells.true_v[idx], object_index=cells.object_index[idx], n_returns=cells.n_returns[idx])
 
     def noise_floor(self, range_m) -> np.ndarray:
         """Receiver noise at range ``range_m`` in thermal-noise units: ``1 + (R_c / R)^m``.
