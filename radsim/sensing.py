@@ -132,19 +132,21 @@ class SceneSensor:
         hit in its frame, the face, and the actor's wheel spin, gait phase and gait rate)."""
         part = self._part[gface]
         out_body = np.zeros_like(body)
-        wheel = part == PART_WHEEL
-        if wheel.any():
+        wheel = np.flatnonzero(part == PART_WHEEL)
+        if len(wheel):
             # rolling without slip: spin about the body y axis; contact point at rest, top at 2v
-            q = body[wheel] - self._wheel_centers[a[wheel], self._wheel[gface[wheel]]]
+            centers = self._wheel_centers.reshape(-1, 3)  # (actor, wheel) flattened: rows read with take
+            q = body.take(wheel, axis=0) - centers.take(a[wheel] * self._wheel_centers.shape[1]
+                                                        + self._wheel[gface[wheel]], axis=0)
             w = spin[wheel]
             out_body[wheel, 0] = w * q[:, 2]  # (0, w, 0) x q
             out_body[wheel, 2] = -w * q[:, 0]
-        leg = ((part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)) & np.isfinite(phase)
-        if leg.any():
+        leg = np.flatnonzero(((part == PART_LEG_LEFT) | (part == PART_LEG_RIGHT)) & np.isfinite(phase))
+        if len(leg):
             # each leg a pendulum about the hip, the right one half a cycle behind the left
             ph = phase[leg] + np.where(part[leg] == PART_LEG_RIGHT, np.pi, 0.0)
             swing_rate = LEG_SWING_RAD * np.cos(ph) * phase_rate[leg]  # d/dt of the leg angle
-            below_hip = np.clip(self._hip[a[leg]] - body[leg, 2], 0.0, None)
+            below_hip = np.clip(self._hip[a[leg]] - body[:, 2][leg], 0.0, None)
             out_body[leg, 0] = swing_rate * below_hip
         return np.einsum("nij,nj->ni", Ta[:, :3, :3], out_body)
 

@@ -126,13 +126,14 @@ class InterferenceMap:
     def build(cls, beam: np.ndarray, lo: np.ndarray, hi: np.ndarray, power: np.ndarray,
               range_res: float) -> "InterferenceMap":
         groups, g = np.unique(beam, return_inverse=True)
-        power = np.asarray(power, np.float64)
+        power, lo, hi = np.asarray(power, np.float64), np.asarray(lo), np.asarray(hi)
         pt = (hi - lo) < cls.POINT_FRACTION * range_res
-        sp = ~pt
-        w = power[sp] / (hi[sp] - lo[sp])
-        mid = 0.5 * (lo[pt] + hi[pt])
-        return cls(groups, _Axis.build(g[pt], mid, power[pt], len(groups)),
-                   _Axis.build(np.concatenate([g[sp], g[sp]]), np.concatenate([lo[sp], hi[sp]]),
+        pt, sp = np.flatnonzero(pt), np.flatnonzero(~pt)  # index arrays: take is faster than masks
+        lo_s, hi_s, g_s = lo.take(sp), hi.take(sp), g.take(sp)
+        w = power.take(sp) / (hi_s - lo_s)
+        mid = 0.5 * (lo.take(pt) + hi.take(pt))
+        return cls(groups, _Axis.build(g.take(pt), mid, power.take(pt), len(groups)),
+                   _Axis.build(np.concatenate([g_s, g_s]), np.concatenate([lo_s, hi_s]),
                                np.concatenate([w, -w]), len(groups)), g)
 
     def group_index(self, beam: np.ndarray, beam_sorted: bool = False) -> np.ndarray:
