@@ -46,14 +46,17 @@ from radsim.engines import RayEngine
 LONG_DRIVE_S = 200.5  # s: a scenario long enough for 2000 frames at 10 Hz
 
 
-def simulate_only(sequences: int, frames: int, lidar: bool) -> float:
+def simulate_only(sequences: int, frames: int, lidar: bool, name: str | None = None) -> float:
     """Seconds for ``Simulator.frames`` over the sequences a dataset of this size holds (each
-    simulator built, as the generator builds each scene)."""
-    t0 = time.perf_counter()
+    simulator built, as the generator builds each scene); its CPU seconds kept under ``name``."""
+    c0, t0 = _cpu_seconds(), time.perf_counter()
     for s in range(sequences):
         for _ in Simulator("urban", seed=0, sequence=s, frames=frames, lidar=lidar).frames():
             pass
-    return time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0
+    if name is not None:
+        CPU.setdefault(name, []).append(_cpu_seconds() - c0)
+    return elapsed
 
 
 def _burn(n: int = 4_000_000) -> float:
@@ -188,7 +191,7 @@ def main(argv=None) -> int:
             timed_generate(tmp, sequences=2, frames=20, lidar=False, engine=ray_engine)  # workers import radsim
         for _ in range(args.repeats):
             runs["parallelism"].append(parallelism())
-            runs["sim"].append(simulate_only(n_seq, n, False))
+            runs["sim"].append(simulate_only(n_seq, n, False, "sim"))
             runs["local1"].append(timed_generate(tmp, "local1", sequences=n_seq, frames=n, lidar=False, workers=1))
             runs["local2"].append(timed_generate(tmp, "local2", sequences=n_seq, frames=n, lidar=False, workers=2))
             if ray_engine is not None:
@@ -196,8 +199,8 @@ def main(argv=None) -> int:
                 runs["ray1"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, engine=ray_engine))
                 ray_engine.window = None
                 runs["ray2"].append(timed_generate(tmp, sequences=n_seq, frames=n, lidar=False, engine=ray_engine))
-            runs["sim_lidar"].append(simulate_only(1, args.lidar_frames, True))
-            runs["lidar1"].append(timed_generate(tmp, sequences=1, frames=args.lidar_frames, lidar=True))
+            runs["sim_lidar"].append(simulate_only(1, args.lidar_frames, True, "sim_lidar"))
+            runs["lidar1"].append(timed_generate(tmp, "lidar1", sequences=1, frames=args.lidar_frames, lidar=True))
         if ray_engine is not None:
             t0 = time.perf_counter()
             ray_engine.close()
@@ -253,7 +256,14 @@ def main(argv=None) -> int:
             f"{ok(ratio('ray2', 'local2') <= 1.10)} |",
         ]
     cpu1, cpu2 = (float(np.median(CPU[k])) for k in ("local1", "local2"))
+    cpu_ms = {k: 1e3 * float(np.median(v)) / (args.lidar_frames if "lidar" in k else total) for k, v in CPU.items()}
     lines += [
+        f"| CPU ms per frame, one process: `Simulator.frames` / generate (radar only) | "
+        f"{cpu_ms['sim']:.2f} / {cpu_ms['local1']:.2f} | {1e3 / cpu_ms['local1']:.0f} per CPU second | "
+        f"{cpu_ms['local1'] / cpu_ms['sim']:.2f} | | |",
+        f"| CPU ms per frame, one process: `Simulator.frames` / generate (with lidar) | "
+        f"{cpu_ms['sim_lidar']:.1f} / {cpu_ms['lidar1']:.1f} | {1e3 / cpu_ms['lidar1']:.1f} per CPU second | "
+        f"{cpu_ms['lidar1'] / cpu_ms['sim_lidar']:.2f} | | |",
         f"| CPU seconds of the local engine, 2 workers / 1 process (all processes) | {cpu2:.2f} / {cpu1:.2f} | | "
         f"{cpu2 / cpu1:.2f} | | |",
     ]
