@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import RadarConfig
+from .grouping import searchsorted_many, stable_argsort
 
 _FIELD = 4096  # Doppler, azimuth and elevation bins per beam key, offset by half
 _HALF = _FIELD // 2
@@ -39,7 +40,7 @@ _SPAN_M = 1.0e4  # metres per group on the sort axis (longer than any range)
 def beam_key(d_bin, a_bin, e_bin) -> np.ndarray:
     """One int64 per (Doppler, azimuth, elevation) cell: the column of range cells a CFAR trains on."""
     def field(b):
-        return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)
+        return np.minimum(np.maximum(np.asarray(b, np.int64) + _HALF, 0), _FIELD - 1)  # clip, without its overhead
 
     return (field(d_bin) * _FIELD + field(a_bin)) * _FIELD + field(e_bin)
 
@@ -58,18 +59,49 @@ class _Axis:
     @classmethod
     def build(cls, g: np.ndarray, x: np.ndarray, c: np.ndarray, n_groups: int) -> "_Axis":
         key = g * _SPAN_M + (0.5 * _SPAN_M + x)  # a group's positions lie in its own span, |x| < SPAN / 2
-        order = np.argsort(key, kind="stable")
+        order = stable_argsort(key)
         c, x = c[order], x[order]
-        first = np.searchsorted(g[order], np.arange(n_groups + 1), side="left")
+        first = np.concatenate([[0], np.cumsum(np.bincount(g, minlength=n_groups))])  # entries sorted by group
         return cls(key[order], np.concatenate([[0.0], np.cumsum(c)]), np.concatenate([[0.0], np.cumsum(c * x)]),
                    first)
 
-    def sums(self, gi: np.ndarray, x: np.ndarray):
-        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) with ``x_i <= x`` for
-        every row of ``x`` (K, Q), in one search."""
+    @staticmethod
+    def needles(gi: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Search keys of positions ``x`` (K, Q) in groups ``gi`` (Q,)."""
+        return gi * _SPAN_M + 0.5 * _SPAN_M + x
+
+    def sums(self, gi: np.ndarray, needle: np.ndarray, rows_sorted: bool = False):
+        """``(sum c_i, sum c_i x_i)`` over the entries of group ``gi`` (Q,) whose key is at most
+        ``needle`` (K, Q, from :meth:`needles`); ``rows_sorted``: each row of ``needle`` is
+        non-decreasing (searched row by row, as it is; otherwise the needles are sorted first).
+
+        A group without entries sums to exactly 0 (``c[i1] - c[i0]`` with ``i1 = i0``): only the
+        queries of groups with entries are searched (while the sums are finite, as they are)."""
         i0 = self.first[gi]
-        i1 = np.searchsorted(self.key, (gi * _SPAN_M + 0.5 * _SPAN_M + x).ravel(), side="right").reshape(x.shape)
-        return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
+        if not (np.isfinite(self.c[-1]) and np.isfinite(self.cx[-1])):
+            has = None  # an inf or NaN entry: differences of equal prefix sums are not 0, search all
+        else:
+            has = self.first[gi + 1] > i0
+            has = None if has.all() else np.flatnonzero(has)
+        if has is None:  # (the common case for the ramps: every query's group has entries)
+            i1 = self._search(needle, rows_sorted)
+            return self.c[i1] - self.c[i0], self.cx[i1] - self.cx[i0]
+        out_c, out_cx = np.zeros(needle.shape), np.zeros(needle.shape)
+        if len(has):
+            i0 = i0[has]
+            i1 = self._search(needle.take(has, axis=1), rows_sorted)
+            out_c[:, has] = self.c[i1] - self.c[i0]
+            out_cx[:, has] = self.cx[i1] - self.cx[i0]
+        return out_c, out_cx
+
+    def _search(self, needle: np.ndarray, rows_sorted: bool) -> np.ndarray:
+        """Number of entries with keys at most each needle (K, Q)."""
+        if not rows_sorted:
+            return searchsorted_many(self.key, needle, side="right")
+        i1 = np.empty(needle.shape, np.intp)
+        for k, row in enumerate(needle):  # a loop over the (four) window edges
+            i1[k] = np.searchsorted(self.key, row, side="right")
+        return i1
 
 
 @dataclass
@@ -86,6 +118,7 @@ class InterferenceMap:
     groups: np.ndarray  # (G,) sorted unique beam keys
     points: _Axis
     ramps: _Axis
+    return_group: np.ndarray  # (R,) row of ``groups`` of each return the map was built from
 
     POINT_FRACTION = 0.125
 
@@ -93,27 +126,54 @@ class InterferenceMap:
     def build(cls, beam: np.ndarray, lo: np.ndarray, hi: np.ndarray, power: np.ndarray,
               range_res: float) -> "InterferenceMap":
         groups, g = np.unique(beam, return_inverse=True)
-        power = np.asarray(power, np.float64)
+        power, lo, hi = np.asarray(power, np.float64), np.asarray(lo), np.asarray(hi)
         pt = (hi - lo) < cls.POINT_FRACTION * range_res
-        sp = ~pt
-        w = power[sp] / (hi[sp] - lo[sp])
-        mid = 0.5 * (lo[pt] + hi[pt])
-        return cls(groups, _Axis.build(g[pt], mid, power[pt], len(groups)),
-                   _Axis.build(np.concatenate([g[sp], g[sp]]), np.concatenate([lo[sp], hi[sp]]),
-                               np.concatenate([w, -w]), len(groups)))
+        pt, sp = np.flatnonzero(pt), np.flatnonzero(~pt)  # index arrays: take is faster than masks
+        lo_s, hi_s, g_s = lo.take(sp), hi.take(sp), g.take(sp)
+        w = power.take(sp) / (hi_s - lo_s)
+        mid = 0.5 * (lo.take(pt) + hi.take(pt))
+        return cls(groups, _Axis.build(g.take(pt), mid, power.take(pt), len(groups)),
+                   _Axis.build(np.concatenate([g_s, g_s]), np.concatenate([lo_s, hi_s]),
+                               np.concatenate([w, -w]), len(groups)), g)
+
+    def group_index(self, beam: np.ndarray, beam_sorted: bool = False) -> np.ndarray:
+        """Row of ``groups`` of each beam key, -1 for a beam with no returns (``beam_sorted``:
+        the keys are in ascending order, searched as they are)."""
+        beam = np.asarray(beam, np.int64)
+        if len(self.groups) == 0:
+            return np.full(beam.shape, -1, np.int64)
+        gi = np.searchsorted(self.groups, beam) if beam_sorted else searchsorted_many(self.groups, beam)
+        gi = np.minimum(gi, len(self.groups) - 1)
+        return np.where(self.groups[gi] == beam, gi, -1)
 
     def below(self, beam: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Power of each query's group below range ``x`` (0 for a group with no returns); ``x`` is
         (Q,) or (K, Q) for K ranges per query."""
+        return self.below_in(self.group_index(beam), x)
+
+    def below_in(self, gi: np.ndarray, x: np.ndarray, rows_sorted: bool = False) -> np.ndarray:
+        """:meth:`below` by group row ``gi`` (:meth:`group_index`; -1: no returns, power 0);
+        ``rows_sorted``: the queries are in ascending group order and each row of ``x`` is
+        non-decreasing within a group (then no sort is needed to search them fast)."""
         x = np.asarray(x, dtype=np.float64)
         x2 = np.atleast_2d(x)
-        gi = np.searchsorted(self.groups, beam)
-        known = (gi < len(self.groups)) & (self.groups[np.minimum(gi, len(self.groups) - 1)] == beam)
-        gi = np.where(known, gi, 0)
-        p, _ = self.points.sums(gi, x2)
-        cw, cwa = self.ramps.sums(gi, x2)
-        out = np.where(known, p + x2 * cw - cwa, 0.0)
+        known = gi >= 0
+        if known.all():
+            p, cw, cwa = self._sums(gi, x2, rows_sorted)
+            return (p + x2 * cw - cwa).reshape(x.shape)
+        out = np.zeros(x2.shape)
+        q = np.flatnonzero(known)  # queries in beams without returns need no search
+        if len(q):
+            g, xq = gi[q], x2.take(q, axis=1)
+            p, cw, cwa = self._sums(g, xq, rows_sorted)
+            out[:, q] = p + xq * cw - cwa
         return out.reshape(x.shape)
+
+    def _sums(self, g, x, rows_sorted):
+        needle = _Axis.needles(g, x)
+        p, _ = self.points.sums(g, needle, rows_sorted)
+        cw, cwa = self.ramps.sums(g, needle, rows_sorted)
+        return p, cw, cwa
 
     def window(self, beam: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
         """Power of each query's group in the range window ``(x0, x1]`` (0 where ``x1 <= x0``)."""
@@ -131,21 +191,37 @@ class CellAveragingCfar:
         self.g = int(config.cfar_guard_cells)  # per side
         self.res = config.range_res_m
 
-    def interference(self, imap: InterferenceMap | None, beam: np.ndarray, r_bin: np.ndarray) -> np.ndarray:
+    def interference(self, imap: InterferenceMap | None, beam: np.ndarray, r_bin: np.ndarray,
+                     group: np.ndarray | None = None) -> np.ndarray:
         """Mean power of the training cells of cells in range bin ``r_bin`` of Doppler bin ``beam``
         (noise units; 1 = noise only). Training cells are range bins ``r +- (G+1 .. G+N)``, none
-        below bin 0 (a cell near the radar averages over fewer). Empty ones hold noise only."""
+        below bin 0 (a cell near the radar averages over fewer). Empty ones hold noise only.
+        ``group``: the beams' rows in ``imap`` (:meth:`InterferenceMap.group_index`), when known."""
         r_bin = np.asarray(r_bin, np.int64)
         if not self.on or imap is None or len(r_bin) == 0:
             return np.ones(len(r_bin))
+        # The queries are answered in (beam, range) order: then every window edge is a sorted row
+        # of positions per beam, which searches several times faster than scattered ones (each
+        # query's numbers are the same in any order; they are put back at the end).
+        beam = np.asarray(beam, np.int64)
+        r0 = int(r_bin.min())
+        span = int(r_bin.max()) - r0 + 1
+        if beam.max(initial=0) < np.iinfo(np.int64).max // (2 * span) and beam.min(initial=0) >= 0:
+            order = np.argsort(beam * span + (r_bin - r0))
+        else:
+            order = np.lexsort((r_bin, beam))
+        r_bin = r_bin[order]
+        gi = imap.group_index(beam[order], beam_sorted=True) if group is None else np.asarray(group)[order]
         n, g, res = self.n, self.g, self.res
-        n_left = np.clip(r_bin - g, 0, n)
+        n_left = np.minimum(np.maximum(r_bin - g, 0), n)
         # the four window edges in one lookup: left (lo, hi], right (lo, hi]
         edges = np.stack([np.maximum(r_bin - g - n, 0), np.maximum(r_bin - g, 0), r_bin + g + 1,
                           r_bin + g + n + 1]) * res
-        b = imap.below(beam, edges)
+        b = imap.below_in(gi, edges, rows_sorted=True)
         left = np.where(edges[1] > edges[0], b[1] - b[0], 0.0)
-        return 1.0 + (left + b[3] - b[2]) / (n_left + n)
+        out = np.empty(len(r_bin))
+        out[order] = 1.0 + (left + b[3] - b[2]) / (n_left + n)
+        return out
 
 
 __all__ = ["CellAveragingCfar", "InterferenceMap", "beam_key"]
