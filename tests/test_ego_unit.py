@@ -178,10 +178,31 @@ def test_vrr_full_3d_with_lever_arm_yaw_is_exact():
 
 
 def test_vrr_angle_variant_is_the_paper_model():
-    frames = drive(3, w=0.0)  # straight: boresight speed is the whole story (small mounting yaw aside)
+    """The paper's one-unknown model on a straight drive, checked against its closed form.
+
+    Static targets give ``v_r = -d . v_s``; the model fits ``v_r = -v d_x``, so least squares on the
+    static detections gives ``v = v_sx + (v_sy sum d_x d_y + v_sz sum d_x d_z) / sum d_x^2`` and no
+    lateral or vertical motion at all: the translation error along boresight is ``(v - v_sx) dt``
+    (the trapezoid averages the two scans' ``v``) and across it exactly ``(v_sy, v_sz) dt``, the
+    mounting yaw and pitch of the rig (a few mm here).
+    """
+    frames = drive(3, w=0.0)
     est = make_estimator("em-vrr-angle").estimate_sequence([f.observation for f in frames])
     assert est[2].ok
-    assert abs(est[2].T_cur_prev[0, 3] + V * 0.1) < 0.02  # moving forward: points come back by v dt
+    vs = frames[2].truth.radar_velocity  # constant: straight drive, constant speed
+    v_hat = []
+    for f, e in zip(frames[1:], est[1:]):
+        static = e.info["static_mask"]
+        assert np.array_equal(static, f.truth.radar_instance == -1)  # noise-free: RANSAC finds the statics
+        d = unit(f.observation.radar[static, :3].astype(np.float64))
+        v_hat.append(vs[0] + (vs[1] * (d[:, 0] @ d[:, 1]) + vs[2] * (d[:, 0] @ d[:, 2])) / (d[:, 0] @ d[:, 0]))
+    dt = 0.1
+    T, g = est[2].T_cur_prev, exact(frames)[2]
+    # float32 columns: v_r to ~5e-7 m/s, so the closed form holds to ~1e-7 m over 0.1 s
+    assert T[0, 3] - g[0, 3] == pytest.approx(-(np.mean(v_hat) - vs[0]) * dt, abs=1e-7)
+    assert T[1, 3] == 0.0 and T[2, 3] == 0.0  # the model has no lateral or vertical motion
+    np.testing.assert_allclose(T[1:3, 3] - g[1:3, 3], vs[1:] * dt, atol=1e-9)
+    assert np.abs(vs[1:]).max() * dt > 1e-3  # ... which the rig's mounting angles make visible
 
 
 @pytest.mark.parametrize("case", ["empty", "two points", "all moving", "nan"])
@@ -202,8 +223,17 @@ def test_vrr_degenerate_inputs_give_reasons(case):
     obs.radar = r
     est = make_estimator("em-vrr").estimate_sequence([frames[0].observation, obs])[1]
     assert est.T_cur_prev is None and est.reason and est.velocity is None
-    kf = make_estimator("em-kf", use_odometry=False).estimate_sequence([frames[0].observation, obs])[1]
-    assert kf.T_cur_prev is None or np.all(np.isfinite(kf.T_cur_prev))
+    # em-kf has no measurement for this scan: its output is the filter's prediction from frame 0's
+    # Doppler fit, i.e. the constant twist of the state it had, and it says why the scan was unused
+    kf_est = make_estimator("em-kf", use_odometry=False)
+    first, kf = kf_est.estimate_sequence([frames[0].observation, obs])
+    assert kf.info["vrr_used"] is False and kf.info["vrr_reason"] == est.reason
+    x0 = kf_est.kf.x  # predicted with a = 0 from the first fit: the same speed and yaw rate
+    np.testing.assert_allclose(kf.T_cur_prev, motion_from_twist(*kf_est.radar_twist(x0), 0.1), atol=1e-12)
+    # frame 0's fit is noise-free and the drive a constant twist: the prediction is the exact motion
+    # to the float32 columns (~1e-6 m/s over 0.1 s) and the single-track model
+    t, r = relative_pose_error(kf.T_cur_prev, exact(frames)[1])
+    assert t < 1e-5 and np.rad2deg(r) < 1e-4, (t, np.rad2deg(r))
 
 
 def test_em_so_kabsch_and_degenerate():
@@ -272,7 +302,50 @@ def test_em_g_radar_and_lidar_on_structured_scene():
     assert est.T_cur_prev is None and est.reason
 
 
+def test_em_g_radar_exact_on_the_same_surface_points():
+    """em-g-radar where each scan sees the same static points (a fixed point set in the world): the
+    GICP cost is zero at the true motion, so what is left is the solver's convergence
+    (small_gicp stops at 1e-3 rad / 1e-3 m per step, far from where it starts: the errors below are
+    ~1e-6). On fresh random samples per scan the error is the sampling instead, cm at 300 points."""
+    frames = drive(3, w=0.1, moving_share=0.0, n_radar=1000)
+    world = apply_T(frames[0].truth.T_world_radar, frames[0].observation.radar[:, :3].astype(np.float64))
+    for f in frames:
+        xyz = apply_T(inv_T(f.truth.T_world_radar), world)
+        radar = np.zeros((len(xyz), 7), np.float32)
+        radar[:, :3], radar[:, 4] = xyz, -unit(xyz) @ f.truth.radar_velocity
+        f.observation.radar = radar
+    err = errors(make_estimator("em-g-radar").estimate_sequence([f.observation for f in frames]), frames)
+    assert err[:, 0].max() < 1e-4 and err[:, 1].max() < 1e-3, err
+
+
+def test_em_mg_lidar_within_its_window_of_em_g_lidar():
+    """On a constant twist every pair has the same true motion, so the window's mean translation
+    is no farther from it than the worst translation in the window (the norm is convex), and
+    Markley's mean rotation lies in the smallest geodesic ball holding the window's rotations."""
+    frames = drive(7, lidar=True, w=0.1)
+    obs = [f.observation for f in frames]
+    g = errors(make_estimator("em-g-lidar").estimate_sequence(obs), frames)
+    mg = errors(make_estimator("em-mg-lidar").estimate_sequence(obs), frames)
+    for k in range(len(mg)):  # pair k (frames k, k+1); centred window of 6: pairs k-2 ... k+3
+        w = g[max(k - 2, 0):k + 4]
+        assert mg[k, 0] <= w[:, 0].max() + 1e-9 and mg[k, 1] <= w[:, 1].max() + 1e-7, (k, mg[k], w)
+    # and the average does average: somewhere it beats the worst pair of its window by a margin
+    assert any(mg[k, 0] < 0.8 * g[max(k - 2, 0):k + 4, 0].max() for k in range(len(mg)))
+
+
 def test_em_kf_tracks_constant_twist():
+    """The filter's error against its own noise model: each translation error is the speed error
+    times the interval, whose standard deviation the filter reports (``sqrt(P_vv) dt``, ~1.7 mm
+    here from 0.05 m/s Doppler noise on ~240 static points, the floor and exact odometry at
+    0.1 m/s). If the filter is consistent, a median beyond twice that has probability ~1e-5 (6 of
+    11 errors beyond 2 sigma). Fusing odometry and the past, it beats em-vrr alone."""
     frames = drive(12, vr_sigma=0.05, radar_offsets=np.zeros(12))
-    err = errors(make_estimator("em-kf").estimate_sequence([f.observation for f in frames]), frames)
-    assert np.median(err[:, 0]) < 0.01 and np.median(err[:, 1]) < 0.05
+    est = make_estimator("em-kf").estimate_sequence([f.observation for f in frames])
+    err = errors(est, frames)
+    dt = 0.1
+    sigma_t = dt * np.sqrt(np.median([e.info["P"][0, 0] for e in est[1:]]))
+    sigma_r = np.rad2deg(dt * np.sqrt(np.median([e.info["P"][2, 2] for e in est[1:]])))
+    assert 1e-3 < sigma_t < 3e-3  # the noise model's ~2 mm
+    assert np.median(err[:, 0]) < 2 * sigma_t and np.median(err[:, 1]) < 2 * sigma_r, (err, sigma_t, sigma_r)
+    vrr = errors(make_estimator("em-vrr").estimate_sequence([f.observation for f in frames]), frames)
+    assert np.median(err[:, 0]) < np.median(vrr[:, 0])
