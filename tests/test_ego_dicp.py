@@ -2,10 +2,12 @@
 
 Ideal radar, exact odometry, exposed capture stamps: the Doppler term of the exact scans fixes the
 velocity (em-vrr recovers it to 1e-9 m), and the known interval turns it into the translation, so
-what remains is the geometric term's rotation bias: the ideal radar casts the same ray pattern
-in the sensor frame every scan, so its detections are not the same surface points from scan to
-scan. Measured on ``straight`` seed 0 (5 pairs): translation <= 1.4 mm, rotation <= 0.24 deg;
-the bounds below are about twice that.
+what remains is the geometric term's rotation bias. It is the sampling, not the solver: the ideal
+radar casts the same ray pattern in the sensor frame every scan, so its detections are not the
+same surface points from scan to scan, and the surface-aware cost still leans towards matching
+them point to point. Fed two scans that *are* the same surface points, em-dicp is exact to the
+float32 columns (:func:`test_same_surface_points_are_exact`). Measured on ``straight`` seed 0
+(5 pairs): translation 0.09-0.34 mm, rotation 0.05-0.14 deg.
 """
 from __future__ import annotations
 
@@ -21,12 +23,44 @@ from ego_helpers import frames_of, motion_errors
 
 
 
-def test_ideal_radar_with_stamps_recovers_the_motion():
-    frames = frames_of("straight", 6, lidar=False, radar="ideal", odometry="none",
-                       timing={"expose_radar_timestamp": True})
-    err, est = motion_errors("em-dicp", frames)
+@pytest.fixture(scope="module")
+def ideal_stamped():
+    return frames_of("straight", 6, lidar=False, radar="ideal", odometry="none",
+                     timing={"expose_radar_timestamp": True})
+
+
+def test_ideal_radar_with_stamps_recovers_the_motion(ideal_stamped):
+    """The bias bounded as measured (0.34 mm, 0.14 deg) with 1.5x headroom: no noise model gives
+    it, the ray pattern does (module docstring); the translation is the Doppler term's, the
+    rotation the geometric term's. em-vrr on the same frames is exact: em-dicp starts there."""
+    err, est = motion_errors("em-dicp", ideal_stamped)
     assert all(e.info["dt_source"] == "radar capture" for e in est[1:])
-    assert err[:, 0].max() < 3e-3 and err[:, 1].max() < 0.5, err
+    assert err[:, 0].max() < 5e-4 and err[:, 1].max() < 0.2, err
+    vrr, _ = motion_errors("em-vrr", ideal_stamped)
+    assert vrr[:, 0].max() < 1e-8 and vrr[:, 1].max() < 1e-6
+
+
+def test_same_surface_points_are_exact(ideal_stamped):
+    """The current scan built from the previous scan's static detections moved by the exact
+    motion, with the radial velocities of a static world (``v_r = -u . v_s``, ``v_s`` from the
+    ideal scan's own static points): every residual is zero at the truth, so em-dicp ends there to
+    the float32 columns (~1e-7 m relative: 1e-6 m, 1e-5 deg)."""
+    from accumulate.ego.oracle import exact_motion
+    from radsim.geometry import relative_pose_error
+
+    a, b = ideal_stamped[0], ideal_stamped[1]
+    T = exact_motion(a.truth, b.truth)
+    prev = a.observation.radar[a.truth.radar_instance < 0]
+    static_b = b.truth.radar_instance < 0
+    xb = b.observation.radar[static_b, :3].astype(np.float64)
+    vs = np.linalg.lstsq(-xb / np.linalg.norm(xb, axis=1)[:, None], b.observation.radar[static_b, 4], rcond=None)[0]
+    cur = prev.copy()
+    xc = prev[:, :3].astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+    cur[:, :3], cur[:, 4], cur[:, 5] = xc, -(xc / np.linalg.norm(xc, axis=1)[:, None]) @ vs, 0.0
+    e = run_pair([with_radar(a.observation, prev), with_radar(b.observation, cur)])
+    assert e.ok, e.reason
+    t, r = relative_pose_error(e.T_cur_prev, T)
+    assert t < 1e-6 and np.rad2deg(r) < 1e-5, (t, np.rad2deg(r))
 
 
 def test_default_radar_beats_gicp_on_radar():
