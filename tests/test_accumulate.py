@@ -226,6 +226,36 @@ def test_dyn_vkf_recovers_full_velocity(urban):
     assert e_kf["dynamic_err_median_m"] < 0.5 * e_vrr["dynamic_err_median_m"]
 
 
+def test_dyn_vkf_converges_on_a_moving_car():
+    """The oncoming car of ``straight`` (7.45 m/s, constant velocity; level radar, ideal radar, capture
+    stamps): the Doppler of a rigid translation is exactly ``u . v``, so only the filter's start is
+    wrong. The first scans' fit mixes in the ground returns inside the enlarged box (``v_rc = 0``,
+    no prediction to gate them yet) and the car is seen almost head-on, so what is left is a lateral
+    error. Each update removes at least half of it: along the car's lateral axis the prior carries
+    at most ``1 / q`` of information (``q = (accel_sigma dt)^2 = 0.09``) and the no-side-slip
+    pseudo-measurement ``1 / sigma_lateral^2 = 1 / 0.09`` as much again, the car's own lateral
+    Doppler information adding more. From the old bound (0.5 m/s) at scan 2, nine halvings give
+    < 1e-3 m/s by scan 11 (measured 2e-5); float32 ``v_rc`` (~5e-7 m/s) is far below."""
+    frames = _frames("straight", 12, level=True, timing={"expose_radar_timestamp": True})
+    corr = make_corrector("dyn-vkf")
+    motions = ego_motions(frames, "em-oracle")
+    errs = []
+    for j, (f, T) in enumerate(zip(frames, motions)):
+        dt = None if j == 0 else f.truth.radar_capture_time - frames[j - 1].truth.radar_capture_time
+        st = corr.prepare(f.observation, T, dt)
+        moving = np.flatnonzero(np.linalg.norm(f.truth.objects.velocity, axis=1) > 1.0)
+        seen = [k for k in moving if (st["track_of_point"] == f.truth.objects.track_id[k]).sum() >= 5]
+        assert len(seen) == 1  # the one oncoming car, seen in every scan (the other movers are out of view)
+        tid = int(f.truth.objects.track_id[seen[0]])
+        vt = f.truth.T_world_radar[:3, :3].T @ f.truth.objects.velocity[seen[0]]
+        assert abs(vt[2]) < 1e-9  # level radar, flat road: the horizontal state is the whole velocity
+        errs.append(np.linalg.norm(st["vel"][list(st["ids"]).index(tid), :2] - vt[:2]))
+    errs = np.array(errs)
+    assert errs[2] < 0.5
+    assert np.all(errs[3:] <= 0.5 * errs[2:-1] + 1e-6), errs  # halves at least, down to the float32 floor
+    assert errs[-1] < 1e-3, errs
+
+
 def test_oracle_corrector_needs_truth(urban):
     with pytest.raises(ValueError, match="truth"):
         Accumulator(3, "dyn-oracle").push(urban[0].observation, None)
