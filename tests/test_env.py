@@ -221,18 +221,30 @@ def test_bev_image_places_and_colours_points():
 
 
 def test_to_observation_feeds_an_accumulate_estimator():
+    """em-vrr from ``to_observation`` scored by the env: its error is exactly its timing error.
+
+    The ideal radar on ``straight`` gives the exact radar velocity (1e-9 m/s) at a constant speed,
+    but the observation exposes no capture stamps, so em-vrr integrates it over the nominal 0.1 s
+    while the two captures are one 13 Hz period (~77 ms) apart: the motion is right in direction,
+    wrong in length by ``|v| |0.1 - dt|`` (4.17 m/s x 23 ms = 0.096 m). Asserted to 1e-6 m, the
+    float32 radar columns."""
     from accumulate.ego import make_estimator
 
     env = gymnasium.make("radsim/Straight-v0", frames=3, radar="ideal")
-    obs, _ = env.reset(seed=0)
+    obs, info0 = env.reset(seed=0)
     est = make_estimator("em-vrr")
     assert est.update(to_observation(obs, env.unwrapped.calibration, index=0)).T_cur_prev is None
-    obs, *_ = env.step(np.zeros(6))
+    obs, _, _, _, info1 = env.step(np.zeros(6))
     e = est.update(to_observation(obs, env.unwrapped.calibration, index=1))
+    assert e.info["dt"] == 0.1 and e.info["dt_source"] != "radar capture"
     _, r, _, _, info = env.step(vec6_from_T(e.T_cur_prev))
-    # em-vrr times its velocity with the nominal 0.1 s; this interval is one 75 ms radar period, so
-    # the error is the 25 ms timing error at 15 km/h: 0.104 m (the velocity itself is exact here)
-    assert info["trans_error_m"] < 15 / 3.6 * 0.025 + 1e-3 and r < 0
+    t0, t1 = info0["truth"], info1["truth"]
+    dt = t1.radar_capture_time - t0.radar_capture_time
+    assert 0.07 < dt < 0.08  # one radar period
+    speed = np.linalg.norm(t1.radar_velocity)
+    assert np.linalg.norm(t0.radar_velocity) == pytest.approx(speed, abs=1e-9)  # constant speed
+    assert info["trans_error_m"] == pytest.approx(speed * (0.1 - dt), abs=1e-6)
+    assert info["rot_error_rad"] < 1e-6 and r < 0
 
 
 def test_example_runs():
