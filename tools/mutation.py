@@ -68,6 +68,21 @@ MODULE_TESTS = {
     "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
+    # the method side (part 2): hand-made scans first, the simulator's frames after
+    "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp.py"],
+    "accumulate/ego/kalman.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/gicp.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/average.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/objects.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/base.py": ["tests/test_ego_unit.py", "tests/test_ego_fit.py"],
+    "accumulate/ego/pose.py": ["tests/test_ego_unit.py"],
+    "accumulate/dynamic.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/accumulator.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/evaluation/point_errors.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/evaluation/ego.py": ["tests/test_ego_sim.py"],
+    "accumulate/evaluation/accumulation.py": ["tests/test_accumulate_cli.py"],
+    "accumulate/evaluation/chamfer.py": ["tests/test_ego_sim.py"],
 }
 
 # Reasons shared by several equivalent mutants.

@@ -47,8 +47,9 @@ class PointErrors:
 
     @staticmethod
     def concatenate(parts: list["PointErrors"]) -> "PointErrors":
-        return PointErrors(*(np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0)
-                             for f in ("motion", "total", "scored", "dynamic", "outside", "age")))
+        fields = {"motion": float, "total": float, "scored": bool, "dynamic": bool, "outside": bool, "age": np.int64}
+        return PointErrors(*(np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0, dtype)
+                             for f, dtype in fields.items()))
 
 
 def point_errors(acc, frames, moving_speed: float = MOVING_SPEED, tail_margin: float = TAIL_MARGIN) -> PointErrors:
