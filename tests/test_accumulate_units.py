@@ -297,3 +297,132 @@ def test_moving_speed_and_tail_margin_options(frames):
     assert not fast.dynamic.any() and not fast.outside.any()
     wide = point_errors(c, frames, tail_margin=5.0)  # 2.4 m of motion stays within a 5 m margin
     assert wide.dynamic.any() and not wide.outside.any()
+
+
+# ----------------------------------------------------------------------------- dyn-vkf, step by step
+def _box_obs(points, vrc, yaw=0.3, cls="Car", track=4, centre=(20.0, 3.0, 0.0), t=0.0):
+    labels = Labels(np.array([cls]), np.array([track]), np.array([centre]), np.array([[4.0, 2.0, 1.5]]),
+                    np.array([yaw]))
+    radar = np.zeros((len(points), 7), np.float32)
+    radar[:, :3], radar[:, 5] = points, vrc
+    return Observation(0, 0, t, radar, None, labels, RIG.calibration, None)
+
+
+def _info_update(v, P, U, z, n, s_vr, s_lat):
+    """The docstring's update: P+ = inv(inv(P) + U^T U / s^2 + n n^T / s_lat^2), v+ = P+ (inv(P) v + U^T z / s^2)."""
+    Pn = np.linalg.inv(np.linalg.inv(P) + U.T @ U / s_vr ** 2 + np.outer(n, n) / s_lat ** 2)
+    return Pn @ (np.linalg.inv(P) @ v + U.T @ z / s_vr ** 2), Pn
+
+
+@pytest.mark.parametrize("cls,s_lat", [("Car", 0.3), ("Pedestrian", 1.0)])
+def test_dyn_vkf_first_two_updates_follow_the_docstring(cls, s_lat):
+    """The filter against its own specification (class docstring): prior about the box heading,
+    information-form update with the heading pseudo-measurement, prediction by the ego rotation
+    plus ``(accel_sigma dt)^2 I``, and the gate against the prediction (a ground return with
+    ``v_rc = 0`` inside the box is left out)."""
+    rng = np.random.default_rng(3)
+    yaw = 0.3
+    h, n = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
+    v_true = 4.0 * h + 0.2 * n  # a little side-slip: the pseudo-measurement's pull is visible
+    pts = np.c_[20 + rng.uniform(-1.5, 1.5, 12), 3 + rng.uniform(-0.8, 0.8, 12), rng.uniform(-0.5, 0.5, 12)]
+    pts = pts.astype(np.float32).astype(np.float64)
+    r = np.linalg.norm(pts, axis=1)
+    U = pts[:, :2] / r[:, None]
+    z = (U @ v_true).astype(np.float32).astype(np.float64)
+    corr = DopplerTrackCorrector()
+    st = corr.prepare(_box_obs(pts, z, yaw, cls), None, None)
+    Rh = np.array([[h[0], n[0]], [h[1], n[1]]])
+    P0 = Rh @ np.diag([10.0 ** 2, s_lat ** 2]) @ Rh.T
+    v1, P1 = _info_update(np.zeros(2), P0, U, z, n, 0.15, s_lat)
+    np.testing.assert_allclose(st["vel"][0, :2], v1, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(corr.tracks[4][1], P1, rtol=1e-9, atol=1e-15)
+    assert corr.tracks[4][2:] == [0, 1] and st["vel"][0, 2] == 0.0
+    # scan 2, 0.08 s later, after an ego yaw of 0.05 rad; one ground return (v_rc = 0) in the box
+    a = 0.05
+    T = make_T(Rotation.from_euler("z", a).as_matrix(), [0.3, 0.0, 0.0])
+    R = T[:2, :2]
+    pts2 = np.r_[pts + [0.2, 0.1, 0.0], [[20.0, 3.0, -0.6]]].astype(np.float32).astype(np.float64)
+    U2 = pts2[:, :2] / np.linalg.norm(pts2, axis=1)[:, None]
+    z2 = np.r_[U2[:-1] @ (R @ v_true), 0.0].astype(np.float32).astype(np.float64)
+    st = corr.prepare(_box_obs(pts2, z2, yaw + a, cls), T, 0.08)
+    v_pred, P_pred = R @ v1, R @ P1 @ R.T + (3.0 * 0.08) ** 2 * np.eye(2)
+    n2 = np.array([-np.sin(yaw + a), np.cos(yaw + a)])
+    v2, P2 = _info_update(v_pred, P_pred, U2[:-1], z2[:-1], n2, 0.15, s_lat)  # the ground return gated out
+    np.testing.assert_allclose(st["vel"][0, :2], v2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(corr.tracks[4][1], P2, rtol=1e-9, atol=1e-15)
+    assert corr.tracks[4][2:] == [0, 2]
+    # without a motion the filter starts again
+    st = corr.prepare(_box_obs(pts, z, yaw, cls), None, None)
+    np.testing.assert_allclose(st["vel"][0, :2], v1, rtol=1e-9, atol=1e-12)
+
+
+def test_dyn_vkf_refits_without_outliers_and_drops_old_tracks():
+    """First scan (nothing to gate against yet): points off the first fit by more than ``gate``
+    (1 m/s) are left out and the fit repeated; a track unseen for more than ``max_age`` scans is
+    forgotten; a box without points keeps its prior."""
+    rng = np.random.default_rng(4)
+    pts = np.c_[20 + rng.uniform(-1.5, 1.5, 15), 3 + rng.uniform(-0.8, 0.8, 15), np.zeros(15)]
+    U = pts[:, :2] / np.linalg.norm(pts, axis=1)[:, None]
+    v_true = 5.0 * np.array([np.cos(0.3), np.sin(0.3)])
+    z = U @ v_true
+    z[:2] = [-3.0, 12.0]  # two outliers
+    z = z.astype(np.float32).astype(np.float64)
+    corr = DopplerTrackCorrector()
+    st = corr.prepare(_box_obs(pts.astype(np.float32), z), None, None)
+    n = np.array([-np.sin(0.3), np.cos(0.3)])
+    Rh = np.array([[np.cos(0.3), n[0]], [np.sin(0.3), n[1]]])
+    P0 = Rh @ np.diag([100.0, 0.09]) @ Rh.T
+    v_all, _ = _info_update(np.zeros(2), P0, U, z, n, 0.15, 0.3)
+    keep = np.abs(z - U @ v_all) <= 1.0
+    assert 0 < keep.sum() < len(z)
+    v_keep, _ = _info_update(np.zeros(2), P0, U[keep], z[keep], n, 0.15, 0.3)
+    np.testing.assert_allclose(st["vel"][0, :2], v_keep, rtol=1e-9, atol=1e-12)
+    # an empty box: the track exists with its prior, velocity 0; unseen for 11 scans: gone
+    corr = DopplerTrackCorrector(max_age=10)
+    corr.prepare(_box_obs(np.zeros((0, 3)), np.zeros(0)), None, None)
+    assert corr.tracks[4][3] == 0 and np.array_equal(corr.tracks[4][0], np.zeros(2))
+    np.testing.assert_allclose(corr.tracks[4][1], P0, rtol=1e-12)
+    far = _box_obs(np.zeros((0, 3)), np.zeros(0), track=5)
+    for k in range(10):
+        corr.prepare(far, np.eye(4), 0.1)
+        assert 4 in corr.tracks
+    corr.prepare(far, np.eye(4), 0.1)
+    assert 4 not in corr.tracks and 5 in corr.tracks
+
+
+def test_dyn_vkf_correction_applies_the_reference_velocity_above_min_speed():
+    from accumulate.accumulator import Scan
+
+    corr = DopplerTrackCorrector(min_speed=0.3)
+    xyz = np.array([[1.0, 2.0, 0.0], [3.0, 4.0, 0.0], [5.0, 6.0, 0.0], [7.0, 8.0, 0.0]])
+    scan = Scan(None, None, {"track_of_point": np.array([4, 9, -1, 2]), "ids": np.array([], np.int64),
+                             "vel": np.zeros((0, 3))}, 0.1, xyz)
+    ref = Scan(None, None, {"track_of_point": np.zeros(0, np.int64), "ids": np.array([2, 4, 6]),
+                            "vel": np.array([[0.2, 0.0, 0.0], [3.0, -1.0, 0.0], [5.0, 5.0, 0.0]])}, 0.35, xyz)
+    out = corr.correct(xyz, scan, ref)
+    np.testing.assert_allclose(out[0], xyz[0] + np.array([3.0, -1.0, 0.0]) * 0.25)  # track 4 moved
+    np.testing.assert_array_equal(out[1:], xyz[1:])  # 9: not in the reference; -1: none; 2: below min_speed
+    ref.state["ids"] = np.array([], np.int64)
+    ref.state["vel"] = np.zeros((0, 3))
+    np.testing.assert_array_equal(corr.correct(xyz, scan, ref), xyz)
+
+
+def test_dyn_vrr_leaves_static_scans_and_the_origin_alone():
+    from accumulate.accumulator import Scan
+
+    c = make_corrector("dyn-vrr")
+    radar = np.zeros((3, 7), np.float32)
+    radar[:, :3] = [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.5, 0.5, 0.0]]
+    radar[:, 5] = [3.0, 0.2, -2.0]  # a "moving" point at the origin has no line of sight
+    obs = Observation(0, 0, 0.0, radar, None, Labels.empty(), RIG.calibration, None)
+    st = c.prepare(obs, None, None)
+    np.testing.assert_array_equal(st["idx"], [2])
+    xyz = radar[:, :3].astype(np.float64)
+    out = c.correct(xyz, Scan(obs, None, st, 0.0, xyz), Scan(obs, None, None, 0.5, xyz))
+    np.testing.assert_allclose(out[2], xyz[2] + np.array([0.5, 0.5, 0]) / np.sqrt(0.5) * -2.0 * 0.5)
+    np.testing.assert_array_equal(out[:2], xyz[:2])
+    radar[:, 5] = 0.0
+    st = c.prepare(obs, None, None)
+    out = c.correct(xyz, Scan(obs, None, st, 0.0, xyz), Scan(obs, None, None, 0.5, xyz))
+    assert out is xyz or np.array_equal(out, xyz)
+    assert out is not None
