@@ -71,9 +71,9 @@ MODULE_TESTS = {
     # the method side (part 2): hand-made scans first, the simulator's frames after
     "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
     "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp.py"],
-    "accumulate/ego/kalman.py": ["tests/test_ego_kalman.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
     "accumulate/ego/gicp.py": ["tests/test_ego_unit.py"],
-    "accumulate/ego/average.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/average.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
     "accumulate/ego/objects.py": ["tests/test_ego_unit.py"],
     "accumulate/ego/base.py": ["tests/test_ego_unit.py", "tests/test_ego_fit.py"],
     "accumulate/ego/pose.py": ["tests/test_ego_unit.py"],

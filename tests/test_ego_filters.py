@@ -1,4 +1,5 @@
-"""em-kf against its own specification (module docstring of accumulate/ego/kalman.py), step by step,
+"""The smoothing estimators against their own specifications, step by step: em-kf (module docstring
+of accumulate/ego/kalman.py) and em-mG's windows (accumulate/ego/average.py),
 on the hand-made constant-twist drive of test_ego_unit (fast; no simulator)."""
 from __future__ import annotations
 
@@ -119,3 +120,108 @@ def test_odometry_measurement_is_the_pose_chain_over_the_tick():
     same = copy.copy(frames[1].observation)
     same.timestamp = frames[0].observation.timestamp
     assert kf.odom_measurement(frames[0].observation, same) is None  # no tick interval
+
+
+# ----------------------------------------------------------------------------- em-mG's windows
+class _Listed:
+    """A stand-in base estimator replaying a list of estimates (the frame index is the item)."""
+
+    name = "em-listed"
+
+    def __init__(self, estimates):
+        self.estimates = estimates
+        self.k = 0
+
+    def reset(self):
+        self.k = 0
+
+    def update(self, obs):
+        self.k += 1
+        return self.estimates[self.k - 1]
+
+    def estimate_sequence(self, observations):
+        return list(self.estimates[:len(observations)])
+
+
+class _Obs:
+    def __init__(self, sequence, index, t=None, stamp=None):
+        self.sequence, self.index = sequence, index
+        self.timestamp = 0.1 * index if t is None else t
+        self.radar_timestamp = stamp
+
+
+def _motions(n):
+    from accumulate.ego import EgoEstimate
+    from radsim.geometry import make_T
+
+    return [EgoEstimate(None, "first frame")] + [EgoEstimate(make_T(t=[float(k), 0.0, 0.0])) for k in range(1, n)]
+
+
+def test_moving_average_windows_and_sequences():
+    """Window of 4: centred takes k-1 ... k+2, causal k-3 ... k; a window never crosses a sequence
+    and never holds a missing estimate; a frame without its own estimate stays without one."""
+    from accumulate.ego import EgoEstimate
+    from accumulate.ego.average import MovingAverageEgo
+
+    est = _motions(8)
+    est[5] = EgoEstimate(None, "lost")
+    obs = [_Obs(0, k) for k in range(8)]
+    centred = MovingAverageEgo(base=_Listed(est), window=4).estimate_sequence(obs)
+    causal = MovingAverageEgo(base=_Listed(est), window=4, centred=False).estimate_sequence(obs)
+    x = lambda e: None if e.T_cur_prev is None else e.T_cur_prev[0, 3]  # noqa: E731
+    assert [x(e) for e in centred] == [None, 2.0, 2.5, 3.0, pytest.approx(13 / 3), None, 6.5, 6.5]
+    assert [centred[k].info["n_averaged"] for k in (1, 2, 3, 4, 6, 7)] == [3, 4, 3, 3, 2, 2]
+    assert centred[5].reason == "lost" and centred[0].reason == "first frame"
+    assert [x(e) for e in causal] == [None, 1.0, 1.5, 2.0, 2.5, None, pytest.approx(13 / 3), pytest.approx(17 / 3)]
+    assert causal[4].info["base"][0, 3] == 4.0
+    # streaming (causal) equals the batch result
+    m = MovingAverageEgo(base=_Listed(est), window=4, centred=False)
+    assert [x(m.update(o)) for o in obs] == [x(e) for e in causal]
+    with pytest.raises(ValueError):
+        MovingAverageEgo(base=_Listed(est), window=4).update(obs[0])  # centred needs the future
+    # two sequences: windows stop at the boundary
+    obs2 = [_Obs(0, k) for k in range(4)] + [_Obs(1, k) for k in range(4)]
+    est2 = _motions(4) + _motions(4)
+    out = MovingAverageEgo(base=_Listed(est2), window=4).estimate_sequence(obs2)
+    assert [x(e) for e in out] == [None, 2.0, 2.0, 2.5, None, 2.0, 2.0, 2.5]
+    with pytest.raises(ValueError, match="window"):
+        MovingAverageEgo(base=_Listed(est), window=0)
+    m = MovingAverageEgo(base=_Listed(est), window=1)
+    assert [x(e) for e in m.estimate_sequence(obs)] == [x(e) for e in est]
+
+
+def test_moving_average_retimes_to_the_capture_interval():
+    """With capture stamps the averaged tick-interval motion is rescaled to this frame's radar
+    interval (0.077 / 0.1 of a pure translation here: exact)."""
+    from accumulate.ego.average import MovingAverageEgo
+    from accumulate.ego import EgoEstimate
+    from radsim.geometry import make_T
+
+    est = [EgoEstimate(None, "first frame")] + [EgoEstimate(make_T(t=[1.0, 0.0, 0.0])) for _ in range(3)]
+    stamps = [0.0, 0.077, 0.2, 0.3]
+    obs = [_Obs(0, k, stamp=s) for k, s in enumerate(stamps)]
+    out = MovingAverageEgo(base=_Listed(est), window=2).estimate_sequence(obs)
+    np.testing.assert_allclose([e.T_cur_prev[0, 3] for e in out[1:]], [0.77, 1.23, 1.0], atol=1e-12)
+    assert out[1].info["retime_factor"] == pytest.approx(0.77)
+    plain = MovingAverageEgo(base=_Listed(est), window=2, retime=False).estimate_sequence(obs)
+    np.testing.assert_allclose([e.T_cur_prev[0, 3] for e in plain[1:]], [1.0, 1.0, 1.0], atol=1e-12)
+
+
+def test_moving_average_names_and_capabilities():
+    from accumulate.ego.average import MovingAverageEgo, average_motions
+    from radsim.geometry import make_T
+    from scipy.spatial.transform import Rotation
+
+    m = make_estimator("em-mg-lidar")
+    assert m.name == "em-mg-lidar" and m.needs_lidar and not m.causal and not m.reads_truth
+    assert m.base.retime is False  # averaged over tick intervals, retimed after
+    assert MovingAverageEgo(base="em-vrr", centred=False).name == "em-mg-vrr"
+    assert MovingAverageEgo(base="em-vrr", centred=False).causal
+    truthful = _Listed([])
+    truthful.reads_truth = True
+    assert MovingAverageEgo(base=truthful).reads_truth and not MovingAverageEgo(base=_Listed([])).reads_truth
+    # Markley mean of two rotations about one axis: the half-way rotation
+    Ts = [make_T(Rotation.from_euler("z", a).as_matrix(), [a, 2 * a, 0]) for a in (0.1, 0.3)]
+    M = average_motions(Ts)
+    np.testing.assert_allclose(M[:3, :3], Rotation.from_euler("z", 0.2).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(M[:3, 3], [0.2, 0.4, 0.0], atol=1e-12)
