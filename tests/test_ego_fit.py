@@ -131,3 +131,22 @@ def test_trapezoid_averages_the_two_scans_twists():
     np.testing.assert_allclose(T, motion_from_twist(0.5 * (va + vb), 0.5 * (wa + wb), 0.1), atol=1e-6)
     T = make_estimator("em-vrr", integrate="current").estimate_sequence([a, b])[1].T_cur_prev
     np.testing.assert_allclose(T, motion_from_twist(vb, wb, 0.1), atol=1e-6)
+
+
+def test_refinement_count_and_minimal_inlier_count():
+    """``refine=2`` (default): the least-squares fit and its inlier set are recomputed twice after
+    RANSAC, not until convergence. On this noisy scan (0.1 m/s noise, 30 % of the points off by up
+    to 1 m/s, near the 0.15 m/s threshold) each refinement still moves the set, so 1, 2 and 3
+    refinements give three different answers, and the default is the second."""
+    rng = np.random.default_rng(0)
+    xyz, v_r = static_scan(60, rng, sigma=0.1)
+    m = rng.random(60) < 0.3
+    v_r[m] += rng.uniform(-1, 1, m.sum())
+    fits = [fit_radar_velocity(xyz, v_r, refine=k) for k in (1, 2, 3)]
+    assert not np.array_equal(fits[0].inliers, fits[1].inliers)
+    assert not np.array_equal(fits[1].inliers, fits[2].inliers)
+    np.testing.assert_array_equal(fit_radar_velocity(xyz, v_r).inliers, fits[1].inliers)
+    # a 3-unknown fit needs at least 4 inliers whatever min_inliers says (one degree of freedom)
+    xyz, v_r = static_scan(3, rng)
+    assert fit_radar_velocity(xyz, v_r, min_inliers=1).reason == "too few static points (3 of 3)"
+    assert fit_radar_velocity(*static_scan(4, rng, elevation=0.6), min_inliers=1).ok  # spread in elevation: well conditioned
