@@ -176,3 +176,115 @@ def test_motion_from_twist_and_lever_arm():
     R, r = sensor_in_vehicle(RIG.T_ego_radar)
     np.testing.assert_array_equal(R, RIG.T_ego_radar[:3, :3])
     np.testing.assert_array_equal(r, RIG.T_ego_radar[:3, 3])
+
+
+# ----------------------------------------------------------------------------- em-g-*: preprocessing
+def test_crop_range_and_ground_cut():
+    from accumulate.ego.gicp import above_ground, crop_range
+
+    pts = np.array([[1.0, 0, 0, 7], [3.0, 0, 0, 7], [0, 50.0, 0, 7], [80.0, 0, 0, 7], [81.0, 0, 0, 7],
+                    [np.nan, 0, 0, 7]], np.float32)
+    xyz = crop_range(pts, 3.0, 80.0)  # both ends inclusive, NaN dropped, the 4th column dropped
+    np.testing.assert_array_equal(xyz, [[3.0, 0, 0], [0, 50.0, 0], [80.0, 0, 0]])
+    assert xyz.dtype == np.float64
+    # ground at z = -1.6 near the sensor, a far hill at z = +2 does not move the ground height
+    rng = np.random.default_rng(0)
+    ground = np.c_[rng.uniform(-15, 15, (200, 2)), np.full(200, -1.6)]
+    wall = np.c_[np.full(50, 10.0), rng.uniform(-5, 5, 50), rng.uniform(-1.2, 2.0, 50)]
+    hill = np.c_[rng.uniform(30, 40, (30, 2)), np.full(30, 2.0)]
+    low = np.array([[5.0, 0.0, -1.35]])  # 0.25 m above the ground: cut
+    xyz = np.r_[ground, wall, hill, low]
+    kept = above_ground(xyz, 0.3)
+    np.testing.assert_array_equal(kept, xyz[xyz[:, 2] > -1.6 + 0.3])
+    assert above_ground(xyz, None) is xyz and len(above_ground(np.zeros((0, 3)), 0.3)) == 0
+    far_only = hill.copy()  # nothing within 20 m: the 5th percentile of all heights
+    np.testing.assert_array_equal(above_ground(far_only, 0.3), far_only[far_only[:, 2] > 2.3])
+
+
+def test_gicp_options_and_refusals():
+    from accumulate.ego.gicp import DEFAULTS
+
+    g = make_estimator("em-g-radar")
+    assert g.name == "em-g-radar" and not g.needs_lidar and g.opt == DEFAULTS["radar"]
+    lid = make_estimator("em-g-lidar", max_range=60.0)
+    assert lid.needs_lidar and lid.opt["max_range"] == 60.0 and lid.opt["min_range"] == 3.0
+    with pytest.raises(ValueError, match="sensor"):
+        make_estimator("accumulate.ego.gicp:GicpEgo", sensor="sonar")
+    with pytest.raises(ValueError, match="unknown options"):
+        make_estimator("em-g-radar", coarse=1.0)
+    with pytest.raises(ValueError, match="downsampling_resolution"):
+        make_estimator("em-g-radar", downsampling_resolution=0.0)
+
+
+def _radar_pair(n=400, seed=0):
+    """The same static points seen before and after ``T_MOTION`` (radar scans)."""
+    rng = np.random.default_rng(seed)
+    world = np.r_[np.c_[rng.uniform(5, 40, n // 2), np.full(n // 2, 6.0), rng.uniform(-1, 3, n // 2)],
+                  np.c_[rng.uniform(5, 40, n // 4), np.full(n // 4, -7.0), rng.uniform(-1, 3, n // 4)],
+                  np.c_[np.full(n // 4, 42.0), rng.uniform(-7, 6, n // 4), rng.uniform(-1, 3, n // 4)]]
+    obs = []
+    for k, T in enumerate((np.eye(4), T_MOTION)):
+        radar = np.zeros((len(world), 7), np.float32)
+        radar[:, :3] = apply_T(T, world)
+        obs.append(Observation(0, k, 0.1 * k, radar, None, Labels.empty(), RIG.calibration, None))
+    return obs
+
+
+def test_gicp_radar_exact_inliers_and_refusals():
+    obs = _radar_pair()
+    e = _run("em-g-radar", obs)
+    n = e.info["n_source"]  # 400 points, a couple merged by the 5 cm voxels
+    assert e.ok and e.info["converged"] and 390 <= n <= 400 and e.info["num_inliers"] >= 0.97 * n
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-4)
+    assert e.info["retime_factor"] is None  # radar scans are already at the captures
+    # too few inliers: the requirement names both numbers
+    e = _run("em-g-radar", obs, min_inliers=1000)
+    assert e.T_cur_prev is None and e.reason == "too few inliers (%d < 1000)" % e.info["num_inliers"]
+    e = _run("em-g-radar", obs, min_inlier_fraction=1.01)
+    assert e.T_cur_prev is None and e.reason.endswith(f"< {1.01 * n:.0f})")
+    # fewer points than num_neighbors: no radar points to register
+    few = copy.copy(obs[1])
+    few.radar = obs[1].radar[:7]
+    assert _run("em-g-radar", [obs[0], few]).reason == "no radar points"
+    empty = copy.copy(obs[1])
+    empty.radar = obs[1].radar[:0]
+    assert _run("em-g-radar", [obs[0], empty]).reason == "no radar points"
+
+
+def test_gicp_prior_is_the_previous_estimate():
+    """After a failure (no points) the prior is dropped: the next pair starts from identity again,
+    and from the previous estimate otherwise; with ``init="identity"`` always from identity."""
+    a, b = _radar_pair()
+    c = copy.copy(b)  # the same motion once more
+    c.index, c.radar = 2, b.radar.copy()
+    c.radar[:, :3] = apply_T(T_MOTION, b.radar[:, :3].astype(np.float64))
+    g = make_estimator("em-g-radar")
+    out = g.estimate_sequence([a, b, c])
+    np.testing.assert_allclose(out[2].T_cur_prev, T_MOTION, atol=1e-4)
+    np.testing.assert_allclose(g._last, out[2].T_cur_prev, atol=1e-12)
+    # a prior of the exact motion converges at once
+    assert out[2].info["iterations"] <= out[1].info["iterations"]
+    empty = copy.copy(b)
+    empty.radar = b.radar[:0]
+    g.estimate_sequence([a, empty])
+    assert g._last is None
+
+
+def test_gicp_lidar_maps_into_the_radar_frame_and_retimes():
+    """The lidar's motion ``T_l`` is the radar's ``inv(T_lidar_radar) T_l T_lidar_radar``; with
+    capture stamps it is rescaled by the capture / tick ratio."""
+    rng = np.random.default_rng(2)
+    T_lr = RIG.calibration.T_lidar_radar
+    T_lidar = T_lr @ T_MOTION @ inv_T(T_lr)
+    world = np.r_[np.c_[rng.uniform(-30, 30, (6000, 2)), rng.uniform(-1.0, 4.0, 6000)]]
+    world = world[np.abs(world[:, 1]) > 5]  # two walls of boxes either side, no ground
+    obs = []
+    for k, (T, stamp) in enumerate(((np.eye(4), 0.01), (T_lidar, 0.087))):
+        cloud = np.c_[apply_T(T, world), np.zeros(len(world))].astype(np.float32)
+        obs.append(Observation(0, k, 0.1 * k, np.zeros((0, 7), np.float32), cloud, Labels.empty(), RIG.calibration,
+                               None, radar_timestamp=stamp))
+    e = _run("em-g-lidar", obs, ground_clearance=None, retime=False)
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=2e-3)
+    r = _run("em-g-lidar", obs, ground_clearance=None)
+    assert r.info["retime_factor"] == pytest.approx(0.77)
+    np.testing.assert_allclose(r.T_cur_prev, se3_exp(0.77 * _log(e.T_cur_prev)), atol=1e-9)

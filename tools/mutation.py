@@ -72,7 +72,7 @@ MODULE_TESTS = {
     "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
     "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp.py"],
     "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
-    "accumulate/ego/gicp.py": ["tests/test_ego_unit.py"],
+    "accumulate/ego/gicp.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
     "accumulate/ego/average.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
     "accumulate/ego/objects.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
     "accumulate/ego/base.py": ["tests/test_ego_parts.py", "tests/test_ego_fit.py", "tests/test_ego_unit.py"],
