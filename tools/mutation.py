@@ -80,9 +80,9 @@ MODULE_TESTS = {
     "accumulate/dynamic.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
     "accumulate/accumulator.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
     "accumulate/evaluation/point_errors.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
-    "accumulate/evaluation/ego.py": ["tests/test_ego_sim.py"],
-    "accumulate/evaluation/accumulation.py": ["tests/test_accumulate_cli.py"],
-    "accumulate/evaluation/chamfer.py": ["tests/test_ego_sim.py"],
+    "accumulate/evaluation/ego.py": ["tests/test_scoring.py", "tests/test_ego_sim.py"],
+    "accumulate/evaluation/accumulation.py": ["tests/test_scoring.py", "tests/test_accumulate_cli.py"],
+    "accumulate/evaluation/chamfer.py": ["tests/test_scoring.py", "tests/test_ego_sim.py"],
 }
 
 # Reasons shared by several equivalent mutants.
