@@ -70,7 +70,7 @@ MODULE_TESTS = {
                                     "tests/test_detection_devkit.py"],
     # the method side (part 2): hand-made scans first, the simulator's frames after
     "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
-    "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp.py"],
+    "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp_parts.py", "tests/test_ego_dicp.py"],
     "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
     "accumulate/ego/gicp.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
     "accumulate/ego/average.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
