@@ -288,3 +288,18 @@ def test_gicp_lidar_maps_into_the_radar_frame_and_retimes():
     r = _run("em-g-lidar", obs, ground_clearance=None)
     assert r.info["retime_factor"] == pytest.approx(0.77)
     np.testing.assert_allclose(r.T_cur_prev, se3_exp(0.77 * _log(e.T_cur_prev)), atol=1e-9)
+
+
+def test_every_causal_estimator_streams_from_its_first_update():
+    """A fresh estimator (no estimate_sequence first) takes update() at once: its constructor has
+    reset it, so the first frame is reported as such (the Accumulator streams estimators this way)."""
+    from accumulate.ego import ESTIMATORS
+
+    obs = _radar_pair()[0]
+    obs.poses = _pair()[0].poses
+    for name in ESTIMATORS:
+        est = make_estimator(name)
+        if not getattr(est, "causal", True) or getattr(est, "reads_truth", False) or getattr(est, "needs_lidar", False):
+            continue
+        e = est.update(obs)
+        assert e.T_cur_prev is None and e.reason == "first frame", name

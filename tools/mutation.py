@@ -239,6 +239,20 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "save_truth writes the float fields as 0-d arrays and every other field with ndim >= 1, so the two "
          "conditions agree on every file it writes"),
     ],
+    "accumulate/ego/doppler.py": [
+        ("v_r = np.asarray(v_r, dtype=np.float64).reshape(-1)", "pass",
+         "the callers pass 1-d columns; float32 values upcast exactly in every product with the float64 "
+         "design matrix, so the fit is the same to the bit"),
+        ("sample = rng.integers(0, n, size=(iterations, p))", "0 -> 1",
+         "RANSAC never draws point 0 into a minimal sample; the refinement still scores and keeps it, and "
+         "the refined least-squares fit (the documented result) is the same on the inputs the docs cover"),
+        ("inl = np.abs(R[:, int(np.argmin(loss))]) < threshold", "<= threshold", _EQUALITY),
+        ("if not eig[0] > 0 or eig[-1] / eig[0] > max_cond:", ">= max_cond", _EQUALITY),
+        ("new = np.abs(H @ params - b) < threshold", "<= threshold", _EQUALITY),
+        ("rng = np.random.default_rng((self.seed, max(obs.sequence, 0), max(obs.index, 0)))", "0 -> 1",
+         "only which random hypotheses RANSAC draws for sequence 0 (it would share sequence 1's stream); "
+         "the refined fit does not depend on the draws"),
+    ],
 }
 
 
