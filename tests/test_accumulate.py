@@ -231,15 +231,16 @@ def test_dyn_vkf_converges_on_a_moving_car():
     stamps): the Doppler of a rigid translation is exactly ``u . v``, so only the filter's start is
     wrong. The first scans' fit mixes in the ground returns inside the enlarged box (``v_rc = 0``,
     no prediction to gate them yet) and the car is seen almost head-on, so what is left is a lateral
-    error. Each update removes at least half of it: along the car's lateral axis the prior carries
-    at most ``1 / q`` of information (``q = (accel_sigma dt)^2 = 0.09``) and the no-side-slip
-    pseudo-measurement ``1 / sigma_lateral^2 = 1 / 0.09`` as much again, the car's own lateral
-    Doppler information adding more. From the old bound (0.5 m/s) at scan 2, nine halvings give
-    < 1e-3 m/s by scan 11 (measured 2e-5); float32 ``v_rc`` (~5e-7 m/s) is far below."""
+    error. Each update shrinks it by at least ``c = (1/q) / (1/q + 1/sigma_lateral^2)``: along the
+    car's lateral axis the prior carries at most ``1/q`` of information (``q = (accel_sigma dt)^2``,
+    dt the capture interval, 75 or 150 ms) and the no-side-slip pseudo-measurement ``1/0.3^2``, the
+    car's own lateral Doppler adding more: c = 0.64 after 75 ms, 0.31 after 150 ms. From scan 2 on
+    (measured 0.13 m/s) that gives < 1e-3 m/s by scan 11 (measured 2e-5); the float32 ``v_rc``
+    (~5e-7 m/s) is far below."""
     frames = _frames("straight", 12, level=True, timing={"expose_radar_timestamp": True})
     corr = make_corrector("dyn-vkf")
     motions = ego_motions(frames, "em-oracle")
-    errs = []
+    errs, shrink = [], []
     for j, (f, T) in enumerate(zip(frames, motions)):
         dt = None if j == 0 else f.truth.radar_capture_time - frames[j - 1].truth.radar_capture_time
         st = corr.prepare(f.observation, T, dt)
@@ -250,10 +251,13 @@ def test_dyn_vkf_converges_on_a_moving_car():
         vt = f.truth.T_world_radar[:3, :3].T @ f.truth.objects.velocity[seen[0]]
         assert abs(vt[2]) < 1e-9  # level radar, flat road: the horizontal state is the whole velocity
         errs.append(np.linalg.norm(st["vel"][list(st["ids"]).index(tid), :2] - vt[:2]))
-    errs = np.array(errs)
+        if dt is not None:
+            info_prior = 1.0 / (corr.accel_sigma * dt) ** 2
+            shrink.append(info_prior / (info_prior + 1.0 / corr.sigma_lateral ** 2))
+    errs, shrink = np.array(errs), np.array([np.nan] + shrink)
     assert errs[2] < 0.5
-    assert np.all(errs[3:] <= 0.5 * errs[2:-1] + 1e-6), errs  # halves at least, down to the float32 floor
-    assert errs[-1] < 1e-3, errs
+    assert np.all(errs[3:] <= shrink[3:] * errs[2:-1] + 1e-6), (errs, shrink)
+    assert errs[-1] <= errs[2] * np.prod(shrink[3:]) + 1e-6 and errs[-1] < 1e-3, errs
 
 
 def test_oracle_corrector_needs_truth(urban):

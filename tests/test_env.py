@@ -225,9 +225,9 @@ def test_to_observation_feeds_an_accumulate_estimator():
 
     The ideal radar on ``straight`` gives the exact radar velocity (1e-9 m/s) at a constant speed,
     but the observation exposes no capture stamps, so em-vrr integrates it over the nominal 0.1 s
-    while the two captures are one 13 Hz period (~77 ms) apart: the motion is right in direction,
-    wrong in length by ``|v| |0.1 - dt|`` (4.17 m/s x 23 ms = 0.096 m). Asserted to 1e-6 m, the
-    float32 radar columns."""
+    while the two captures are one radar period (75 ms at the default 40/3 Hz) apart: the motion is
+    right in direction, wrong in length by ``|v| |0.1 - dt|`` (4.17 m/s x 25 ms = 0.104 m).
+    Asserted to 1e-6 m, the float32 radar columns."""
     from accumulate.ego import make_estimator
 
     env = gymnasium.make("radsim/Straight-v0", frames=3, radar="ideal")
@@ -240,7 +240,7 @@ def test_to_observation_feeds_an_accumulate_estimator():
     _, r, _, _, info = env.step(vec6_from_T(e.T_cur_prev))
     t0, t1 = info0["truth"], info1["truth"]
     dt = t1.radar_capture_time - t0.radar_capture_time
-    assert 0.07 < dt < 0.08  # one radar period
+    assert 0.07 < dt < 0.08  # one radar period, not the 0.1 s delivery interval
     speed = np.linalg.norm(t1.radar_velocity)
     assert np.linalg.norm(t0.radar_velocity) == pytest.approx(speed, abs=1e-9)  # constant speed
     assert info["trans_error_m"] == pytest.approx(speed * (0.1 - dt), abs=1e-6)
