@@ -426,3 +426,45 @@ def test_dyn_vrr_leaves_static_scans_and_the_origin_alone():
     out = c.correct(xyz, Scan(obs, None, st, 0.0, xyz), Scan(obs, None, None, 0.5, xyz))
     assert out is xyz or np.array_equal(out, xyz)
     assert out is not None
+
+
+def test_accumulator_contract_with_a_plug_in_corrector(frames):
+    """The corrector is reset at a sequence start and at a break in the ego-motion (its contract),
+    prepared once per scan in order with the motion and the scan interval; the paper's 5 scans are
+    the default horizon; non-causal methods are refused."""
+    from accumulate.dynamic import Corrector
+
+    class Recorder(Corrector):
+        name = "recorder"
+
+        def __init__(self):
+            self.log = []
+
+        def reset(self):
+            self.log.append("reset")
+
+        def prepare(self, obs, T_cur_prev, dt):
+            self.log.append((obs.index, T_cur_prev is None, None if dt is None else round(dt, 9)))
+            return obs.index
+
+        def correct(self, xyz, scan, ref):
+            return xyz
+
+    rec = Recorder()
+    acc = Accumulator(dyn=rec)
+    assert acc.scans == 5 and acc.corrector is rec
+    rec.log.clear()
+    T = np.eye(4)
+    for k, motion in enumerate([T, T, None, T]):
+        acc.push(frames[k].observation, motion)
+    assert rec.log == ["reset", (0, True, None), (1, False, 0.1), "reset", (2, True, None), (3, False, 0.1)]
+    assert [s.state for s in acc._stack] == [2, 3]
+
+    class Later(Recorder):
+        causal = False
+
+    with pytest.raises(ValueError, match="not causal"):
+        Accumulator(3, Later())
+    with pytest.raises(ValueError, match="not causal"):
+        Accumulator(3, "none", ego="em-mg-lidar")
+    assert Accumulator(3, "none", ego="em-p").ego.name == "em-p"

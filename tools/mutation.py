@@ -69,6 +69,12 @@ MODULE_TESTS = {
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
     # the method side (part 2): hand-made scans first, the simulator's frames after
+    "accumulate/accumulator.py": [
+        ('if not getattr(self.corrector, "causal", True):', "True -> False",
+         "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
+        ('if self.ego is not None and not getattr(self.ego, "causal", True):', "True -> False",
+         "every estimator derives from Capabilities, which sets causal = True: the default is never read"),
+    ],
     "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
     "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp_parts.py", "tests/test_ego_dicp.py"],
     "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
