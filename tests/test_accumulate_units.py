@@ -468,3 +468,74 @@ def test_accumulator_contract_with_a_plug_in_corrector(frames):
     with pytest.raises(ValueError, match="not causal"):
         Accumulator(3, "none", ego="em-mg-lidar")
     assert Accumulator(3, "none", ego="em-p").ego.name == "em-p"
+
+
+def test_dyn_gt_without_poses_and_without_retiming():
+    """Without odometry poses the box motion uses the accumulator's own ego-motion (``B_ref inv(B_i)``
+    then carries the ego-motion back out): with the exact ego-motion the car is exact again. With
+    stamps at a capture offset (captures 25 ms after the label ticks in the newest frame only) and
+    ``retime=False`` the car keeps ``|V_CAR| x 25 ms`` of error; retimed it is exact."""
+    frames = world(3)
+    c = accumulate_sequence(frames, "em-oracle", "dyn-gt", scans=3, use_poses=False)[2]
+    assert np.nanmax(point_errors(c, frames).motion) < 3e-5
+    for f in frames:
+        f.observation.poses = None
+    c = accumulate_sequence(frames, "em-oracle", "dyn-gt", scans=3)[2]
+    assert np.nanmax(point_errors(c, frames).motion) < 3e-5
+    # stamps say the newest scan was captured 25 ms after its tick (labels and poses at the ticks):
+    # dyn-gt's tick motion of the car is rescaled to the capture interval, (0.1 age + 0.025) s
+    # instead of 0.1 age s, so retiming moves each past car point by the car's extra 25 ms of travel
+    shifted = world(3)
+    shifted[2].observation.radar_timestamp = shifted[2].observation.timestamp + 0.025
+    plain = accumulate_sequence(shifted, "em-p", "dyn-gt", scans=3, retime=False)[2]
+    retimed = accumulate_sequence(shifted, "em-p", "dyn-gt", scans=3)[2]
+    car = car_rows(plain) & (plain.age > 0)
+    d = np.linalg.norm(retimed.xyz[car] - plain.xyz[car], axis=1)
+    np.testing.assert_allclose(d, np.linalg.norm(V_CAR) * 0.025, atol=1e-4)
+    assert set(plain.age[car].tolist()) == {1, 2}
+    np.testing.assert_allclose(retimed.xyz[~car], plain.xyz[~car], atol=1e-9)  # the rest: no box motion
+
+
+def test_dyn_oracle_leaves_unlabelled_and_vanished_objects():
+    """Points of no object (static, false alarm) and of an object missing from the reference frame's
+    truth are not moved; a scan without object points comes back unchanged."""
+    from accumulate.accumulator import Scan
+
+    frames = world(2)
+    corr = make_corrector("dyn-oracle")
+    s, r = frames[0], frames[1]
+    xyz = s.observation.radar[:, :3].astype(np.float64)
+    scan, ref = Scan(s.observation, s.truth, None, 0.0, xyz), Scan(r.observation, r.truth, None, 0.1, xyz)
+    out = corr.correct(xyz, scan, ref)
+    car = slice(60, 85)
+    # the parked car's motion is the identity to rounding, the rest is not touched
+    np.testing.assert_allclose(np.delete(out, np.s_[60:85], axis=0), np.delete(xyz, np.s_[60:85], axis=0), atol=1e-12)
+    np.testing.assert_array_equal(out[:60], xyz[:60])
+    np.testing.assert_allclose(out[car] - xyz[car], np.tile(R_RADAR.T @ V_CAR * 0.1, (25, 1)), atol=1e-9)
+    gone = copy_truth_without_car(r.truth)
+    out = corr.correct(xyz, scan, Scan(r.observation, gone, None, 0.1, xyz))
+    np.testing.assert_array_equal(out[car], xyz[car])  # the car is not in the reference: not moved
+    np.testing.assert_allclose(out, xyz, atol=1e-12)
+    static_only = copy_truth_static(s.truth)
+    assert corr.correct(xyz, Scan(s.observation, static_only, None, 0.0, xyz), ref) is xyz
+    with pytest.raises(ValueError, match="truth"):
+        corr.prepare(s.observation, None, None)
+
+
+def copy_truth_without_car(truth):
+    import copy as _copy
+
+    t = _copy.copy(truth)
+    keep = truth.objects.track_id != 7
+    o = truth.objects
+    t.objects = ObjectStates(o.track_id[keep], o.cls[keep], o.size[keep], o.T_world_object[keep], o.velocity[keep],
+                             o.angular_velocity[keep])
+    return t
+
+
+def copy_truth_static(truth):
+    import copy as _copy
+
+    t = _copy.copy(truth)
+    t.radar_instance = np.full_like(truth.radar_instance, STATIC)
+    return t
