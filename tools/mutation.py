@@ -75,7 +75,7 @@ MODULE_TESTS = {
         ('if self.ego is not None and not getattr(self.ego, "causal", True):', "True -> False",
          "every estimator derives from Capabilities, which sets causal = True: the default is never read"),
     ],
-    "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_parts.py", "tests/test_ego_unit.py"],
     "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp_parts.py", "tests/test_ego_dicp.py"],
     "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
     "accumulate/ego/gicp.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
