@@ -303,3 +303,10 @@ def test_every_causal_estimator_streams_from_its_first_update():
             continue
         e = est.update(obs)
         assert e.T_cur_prev is None and e.reason == "first frame", name
+
+
+def test_lever_arm_from_nested_lists():
+    """A mounting given as nested lists (a config file's) reads as the array."""
+    R, r = sensor_in_vehicle(RIG.T_ego_radar.tolist())
+    np.testing.assert_array_equal(R, RIG.T_ego_radar[:3, :3])
+    np.testing.assert_array_equal(r, RIG.T_ego_radar[:3, 3])
