@@ -539,3 +539,32 @@ def copy_truth_static(truth):
     t = _copy.copy(truth)
     t.radar_instance = np.full_like(truth.radar_instance, STATIC)
     return t
+
+
+def test_point_errors_moving_speed_default_and_track_id_zero():
+    """Dynamic means faster than 0.1 m/s (at either capture): a car creeping at 0.15 m/s counts, one
+    at 0.05 m/s does not. Track id 0 is an object like any other."""
+    import copy as _copy
+
+    frames = world(3)
+    c = accumulate_sequence(frames, "em-oracle", "none", scans=3)[2]
+    parked = (c.point >= 85) & (c.point < 100)
+    for speed, dynamic in ((0.15, True), (0.05, False)):
+        fr = _copy.deepcopy(frames)
+        for f in fr:
+            f.truth.objects.velocity[0] = [speed, 0.0, 0.0]  # the metric reads the speed only
+        err = point_errors(c, fr)
+        assert err.dynamic[parked].all() == dynamic and err.dynamic[parked].any() == dynamic
+    zero = _copy.deepcopy(frames)
+    for f in zero:
+        f.truth.objects.track_id[f.truth.objects.track_id == 3] = 0
+        f.truth.radar_instance[f.truth.radar_instance == 3] = 0
+    a, b = point_errors(c, frames), point_errors(c, zero)
+    np.testing.assert_array_equal(a.motion, b.motion)
+    np.testing.assert_array_equal(a.scored, b.scored)
+    assert b.scored[parked].all()
+
+
+def test_accumulate_sequence_takes_any_iterable(frames):
+    clouds = accumulate_sequence(iter(frames), "em-p", "none", scans=2)
+    assert len(clouds) == len(frames) and clouds[-1].frames == [4, 3]

@@ -310,3 +310,15 @@ def test_lever_arm_from_nested_lists():
     R, r = sensor_in_vehicle(RIG.T_ego_radar.tolist())
     np.testing.assert_array_equal(R, RIG.T_ego_radar[:3, :3])
     np.testing.assert_array_equal(r, RIG.T_ego_radar[:3, 3])
+
+
+def test_estimate_sequence_restarts_and_causality_is_checked():
+    obs = _pair()
+    est = make_estimator("em-p")
+    first = est.estimate_sequence(obs)
+    again = est.estimate_sequence(obs)  # resets: the first frame again, the same motion
+    assert again[0].reason == "first frame"
+    np.testing.assert_array_equal(first[1].T_cur_prev, again[1].T_cur_prev)
+    make_estimator("em-p").check_causal()  # causal: no error
+    with pytest.raises(ValueError, match="em-mg-lidar is not causal"):
+        make_estimator("em-mg-lidar").check_causal()

@@ -69,6 +69,18 @@ MODULE_TESTS = {
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
     # the method side (part 2): hand-made scans first, the simulator's frames after
+    "accumulate/evaluation/point_errors.py": [
+        ("row_i = np.where(inst >= 0, ts.objects.index_of(inst), -1)", "1 -> 2",
+         "a non-object row marked -2 instead of -1 is only ever tested as >= 0"),
+        ("T_body = np.tile(np.eye(4), (K + 1, 1, 1))", "1 -> 2", "one unused extra row: rows 0..K are read"),
+        ("ok[np.maximum(row_i, 0)]", "0 -> (-1)",
+         "the clamp only keeps the index valid for rows already excluded by (row_i >= 0) in the same &"),
+    ],
+    "accumulate/ego/objects.py": [
+        ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
+         "the centred previous points sum to zero, so adding a constant to the current ones leaves the "
+         "cross-covariance, and the rotation, unchanged"),
+    ],
     "accumulate/accumulator.py": [
         ('if not getattr(self.corrector, "causal", True):', "True -> False",
          "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
