@@ -555,6 +555,10 @@ def test_point_errors_moving_speed_default_and_track_id_zero():
             f.truth.objects.velocity[0] = [speed, 0.0, 0.0]  # the metric reads the speed only
         err = point_errors(c, fr)
         assert err.dynamic[parked].all() == dynamic and err.dynamic[parked].any() == dynamic
+    # a car that starts moving: still at the old capture, moving at the reference one
+    fr = _copy.deepcopy(frames)
+    fr[2].truth.objects.velocity[0] = [0.5, 0.0, 0.0]
+    assert point_errors(c, fr).dynamic[parked & (c.age > 0)].all()
     zero = _copy.deepcopy(frames)
     for f in zero:
         f.truth.objects.track_id[f.truth.objects.track_id == 3] = 0

@@ -322,3 +322,20 @@ def test_estimate_sequence_restarts_and_causality_is_checked():
     make_estimator("em-p").check_causal()  # causal: no error
     with pytest.raises(ValueError, match="em-mg-lidar is not causal"):
         make_estimator("em-mg-lidar").check_causal()
+
+
+def test_em_so_second_pass_gate_exactly_three_and_tick_timed_prediction():
+    # no odometry and no trimming: the fit's own gate alone drops the car that drove 2 m
+    e = _run("em-so", _pair(creep=0.0), use_odometry=False, trim_factor=1e9)
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-12)
+    assert e.info["n_used"] == 7
+    # exactly three static objects are enough
+    e = _run("em-so", _pair(), classes=("bicycle_rack", "truck", "motor"))
+    assert e.info["n_used"] == 3
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-12)
+    # the odometry prediction is compared with the labels at the ticks, not retimed: captures 30 ms
+    # apart (ticks 100 ms) scale only the result, not the gate (a retimed prediction would miss
+    # every centre by 0.7 x 0.8 m, beyond the 0.5 m gate)
+    e = _run("em-so", _pair(stamps=(0.0, 0.03)))
+    assert e.info["n_used"] == 6 and e.info["retime_factor"] == pytest.approx(0.3)
+    np.testing.assert_allclose(e.T_cur_prev, se3_exp(0.3 * _log(T_MOTION)), atol=1e-12)

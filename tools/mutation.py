@@ -75,6 +75,10 @@ MODULE_TESTS = {
         ("T_body = np.tile(np.eye(4), (K + 1, 1, 1))", "1 -> 2", "one unused extra row: rows 0..K are read"),
         ("ok[np.maximum(row_i, 0)]", "0 -> (-1)",
          "the clamp only keeps the index valid for rows already excluded by (row_i >= 0) in the same &"),
+        ("moving_obj = np.r_[(speed_i > moving_speed) | (speed_r > moving_speed), False]", "False -> True",
+         "row K is the static environment, whose points have inst < 0 and fail the inst >= 0 of the next line"),
+        ("dyn = good & (inst >= 0) & moving_obj[np.where(good, which, K)]", "0 -> (-1)",
+         "the points this admits are the static ones (inst = -1), mapped to row K, which is never moving"),
     ],
     "accumulate/ego/objects.py": [
         ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
