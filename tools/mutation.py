@@ -69,28 +69,6 @@ MODULE_TESTS = {
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
     # the method side (part 2): hand-made scans first, the simulator's frames after
-    "accumulate/evaluation/point_errors.py": [
-        ("row_i = np.where(inst >= 0, ts.objects.index_of(inst), -1)", "1 -> 2",
-         "a non-object row marked -2 instead of -1 is only ever tested as >= 0"),
-        ("T_body = np.tile(np.eye(4), (K + 1, 1, 1))", "1 -> 2", "one unused extra row: rows 0..K are read"),
-        ("ok[np.maximum(row_i, 0)]", "0 -> (-1)",
-         "the clamp only keeps the index valid for rows already excluded by (row_i >= 0) in the same &"),
-        ("moving_obj = np.r_[(speed_i > moving_speed) | (speed_r > moving_speed), False]", "False -> True",
-         "row K is the static environment, whose points have inst < 0 and fail the inst >= 0 of the next line"),
-        ("dyn = good & (inst >= 0) & moving_obj[np.where(good, which, K)]", "0 -> (-1)",
-         "the points this admits are the static ones (inst = -1), mapped to row K, which is never moving"),
-    ],
-    "accumulate/ego/objects.py": [
-        ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
-         "the centred previous points sum to zero, so adding a constant to the current ones leaves the "
-         "cross-covariance, and the rotation, unchanged"),
-    ],
-    "accumulate/accumulator.py": [
-        ('if not getattr(self.corrector, "causal", True):', "True -> False",
-         "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
-        ('if self.ego is not None and not getattr(self.ego, "causal", True):', "True -> False",
-         "every estimator derives from Capabilities, which sets causal = True: the default is never read"),
-    ],
     "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_parts.py", "tests/test_ego_unit.py"],
     "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp_parts.py", "tests/test_ego_dicp.py"],
     "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
@@ -260,6 +238,28 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("a.ndim == 0 and field_type", "(a.ndim == 0 or field_type",
          "save_truth writes the float fields as 0-d arrays and every other field with ndim >= 1, so the two "
          "conditions agree on every file it writes"),
+    ],
+    "accumulate/evaluation/point_errors.py": [
+        ("row_i = np.where(inst >= 0, ts.objects.index_of(inst), -1)", "1 -> 2",
+         "a non-object row marked -2 instead of -1 is only ever tested as >= 0"),
+        ("T_body = np.tile(np.eye(4), (K + 1, 1, 1))", "1 -> 2", "one unused extra row: rows 0..K are read"),
+        ("ok[np.maximum(row_i, 0)]", "0 -> (-1)",
+         "the clamp only keeps the index valid for rows already excluded by (row_i >= 0) in the same &"),
+        ("moving_obj = np.r_[(speed_i > moving_speed) | (speed_r > moving_speed), False]", "False -> True",
+         "row K is the static environment, whose points have inst < 0 and fail the inst >= 0 of the next line"),
+        ("dyn = good & (inst >= 0) & moving_obj[np.where(good, which, K)]", "0 -> (-1)",
+         "the points this admits are the static ones (inst = -1), mapped to row K, which is never moving"),
+    ],
+    "accumulate/ego/objects.py": [
+        ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
+         "the centred previous points sum to zero, so adding a constant to the current ones leaves the "
+         "cross-covariance, and the rotation, unchanged"),
+    ],
+    "accumulate/accumulator.py": [
+        ('if not getattr(self.corrector, "causal", True):', "True -> False",
+         "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
+        ('if self.ego is not None and not getattr(self.ego, "causal", True):', "True -> False",
+         "every estimator derives from Capabilities, which sets causal = True: the default is never read"),
     ],
     "accumulate/ego/doppler.py": [
         ("v_r = np.asarray(v_r, dtype=np.float64).reshape(-1)", "pass",
