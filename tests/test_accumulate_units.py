@@ -572,3 +572,13 @@ def test_point_errors_moving_speed_default_and_track_id_zero():
 def test_accumulate_sequence_takes_any_iterable(frames):
     clouds = accumulate_sequence(iter(frames), "em-p", "none", scans=2)
     assert len(clouds) == len(frames) and clouds[-1].frames == [4, 3]
+
+
+def test_dyn_gt_reference_without_labels_moves_nothing():
+    frames = world(3)
+    bare = Observation(0, 2, frames[2].observation.timestamp, frames[2].observation.radar, None, Labels.empty(),
+                       RIG.calibration, frames[2].observation.poses, frames[2].observation.radar_timestamp)
+    seq = [frames[0], frames[1], Frame(bare, frames[2].truth)]
+    c = accumulate_sequence(seq, "em-p", "dyn-gt", scans=3)[2]
+    ego_only = accumulate_sequence(seq, "em-p", "none", scans=3)[2]
+    np.testing.assert_array_equal(c.xyz, ego_only.xyz)

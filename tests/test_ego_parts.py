@@ -339,3 +339,28 @@ def test_em_so_second_pass_gate_exactly_three_and_tick_timed_prediction():
     e = _run("em-so", _pair(stamps=(0.0, 0.03)))
     assert e.info["n_used"] == 6 and e.info["retime_factor"] == pytest.approx(0.3)
     np.testing.assert_allclose(e.T_cur_prev, se3_exp(0.3 * _log(T_MOTION)), atol=1e-12)
+
+
+def _relabel(obs, row, cls):
+    out = copy.deepcopy(obs)
+    for o in out:
+        o.labels.cls = o.labels.cls.astype("<U16")
+        o.labels.cls[row] = cls
+    return out
+
+
+def test_em_so_refit_on_three_and_trimming_down_to_three():
+    # three static objects and the car that drove 2 m (its own class): the fit of all four leaves
+    # residuals 0.35, 0.50, 0.69 and 1.39 m; a 0.8 m gate keeps the three, whose refit is exact
+    # (no odometry, no trimming)
+    obs = _relabel(_pair(creep=0.0), 6, "vehicle_other")
+    e = _run("em-so", obs, classes=("bicycle_rack", "truck", "motor", "vehicle_other"), use_odometry=False,
+             trim_factor=1e9, gate=0.8)
+    assert e.info["n_used"] == 3
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-12)
+    # three static objects and the creeper (0.3 m, within the gate; residual 0.22 m against a median
+    # of 0.085 m): trimmed at twice the median, down to the three
+    obs = _relabel(_pair(creep=0.3), 7, "moped_scooter")
+    e = _run("em-so", obs, classes=("bicycle_rack", "truck", "motor", "moped_scooter"), trim_factor=2.0)
+    assert e.info["n_used"] == 3 and sorted(e.info["track_ids"].tolist()) == [10, 13, 14]
+    np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-12)

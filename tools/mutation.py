@@ -254,6 +254,16 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
          "the centred previous points sum to zero, so adding a constant to the current ones leaves the "
          "cross-covariance, and the rotation, unchanged"),
+        ("if 3 <= near.sum() < len(common) and spread(pa[near]) >= self.min_spread:", "3 -> 2",
+         "two objects have spread 0 (spread() of fewer than 3 points), so the refit is refused either way"),
+        ("if r[worst] <= max(self.trim_factor * np.median(r), self.trim_floor):", "< max", _EQUALITY),
+        ("if spread(pa[keep]) < self.min_spread:", "<= self.min_spread", _EQUALITY),
+    ],
+    "accumulate/dynamic.py": [
+        ('pos = np.clip(np.searchsorted(r["track"][order], s["track"]), 0, len(order) - 1)', "0 -> (-1)",
+         "searchsorted never returns a negative index: the lower clip is never reached"),
+        ("pos = np.clip(np.searchsorted(ids, tp), 0, len(ids) - 1)", "0 -> (-1)",
+         "searchsorted never returns a negative index: the lower clip is never reached"),
     ],
     "accumulate/accumulator.py": [
         ('if not getattr(self.corrector, "causal", True):', "True -> False",
