@@ -225,3 +225,50 @@ def test_moving_average_names_and_capabilities():
     M = average_motions(Ts)
     np.testing.assert_allclose(M[:3, :3], Rotation.from_euler("z", 0.2).as_matrix(), atol=1e-12)
     np.testing.assert_allclose(M[:3, 3], [0.2, 0.4, 0.0], atol=1e-12)
+
+
+class _Recording(_Listed):
+    """A base that records what it is handed (Frames or Observations)."""
+
+    def __init__(self, estimates, reads_truth=False):
+        super().__init__(estimates)
+        self.reads_truth, self.seen = reads_truth, []
+
+    def update(self, obs):
+        self.seen.append(type(obs).__name__)
+        return super().update(obs)
+
+    def estimate_sequence(self, observations):
+        self.seen += [type(o).__name__ for o in observations]
+        return super().estimate_sequence(observations)
+
+
+class _Frame:
+    def __init__(self, obs):
+        self.observation, self.truth = obs, None
+
+
+def test_moving_average_streaming_hands_the_base_what_it_reads():
+    """A truth-reading base gets the Frames, any other the observations, streaming or in batch;
+    the streamed window restarts at every first frame (a new sequence) and after reset(), and
+    the retiming reads the observations' stamps through Frames too."""
+    from accumulate.ego.average import MovingAverageEgo
+
+    est = _motions(4) + _motions(4)
+    obs = [_Obs(0, k, stamp=0.1 * k) for k in range(4)] + [_Obs(1, k, stamp=0.1 * k) for k in range(4)]
+    frames = [_Frame(o) for o in obs]
+    for truth in (False, True):
+        base = _Recording(est, reads_truth=truth)
+        m = MovingAverageEgo(base=base, window=3, centred=False)
+        out = [m.update(f) for f in frames]
+        assert set(base.seen) == {"_Frame" if truth else "_Obs"}
+        x = [None if e.T_cur_prev is None else round(e.T_cur_prev[0, 3], 12) for e in out]
+        assert x == [None, 1.0, 1.5, 2.0, None, 1.0, 1.5, 2.0]  # no window across the sequences
+        assert all(e.info["retime_factor"] == pytest.approx(1.0) for e in out if e.ok)
+        m.reset()
+        assert [None if e.T_cur_prev is None else round(e.T_cur_prev[0, 3], 12)
+                for e in (m.update(f) for f in frames)] == x  # reset restarts the base too
+        base = _Recording(est, reads_truth=truth)
+        MovingAverageEgo(base=base, window=3).estimate_sequence(frames)
+        assert set(base.seen) == {"_Frame" if truth else "_Obs"}
+    assert not MovingAverageEgo(base=_Listed([])).needs_lidar

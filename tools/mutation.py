@@ -259,6 +259,13 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("if r[worst] <= max(self.trim_factor * np.median(r), self.trim_floor):", "< max", _EQUALITY),
         ("if spread(pa[keep]) < self.min_spread:", "<= self.min_spread", _EQUALITY),
     ],
+    "accumulate/ego/average.py": [
+        ('seq = np.array([getattr(o, "sequence", 0) for o in obs])', "0 -> (-1)",
+         "the default is read only when no observations are given, and then for every frame alike"),
+        ("if k > 0 and obs[k] is not None else None", "(k > 0 or obs[k] is not None)",
+         "at k = 0 the frame is a first frame, returned before its factor is read; with no observations "
+         "_factor returns None for the None before it"),
+    ],
     "accumulate/dynamic.py": [
         ('pos = np.clip(np.searchsorted(r["track"][order], s["track"]), 0, len(order) - 1)', "0 -> (-1)",
          "searchsorted never returns a negative index: the lower clip is never reached"),
