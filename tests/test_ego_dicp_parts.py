@@ -64,7 +64,7 @@ def test_neighbourhood_covariance():
     np.testing.assert_allclose(C[0], np.diag([np.var(line[:, 0], ddof=1), 0, 0]), atol=1e-12)
 
 
-def _scans(n=500, seed=0, stamps=True):
+def _scans(n=500, seed=0, stamps=True, dt=DT):
     """A static scene (walls, posts) seen before and after T_MOTION, the same points in both, with
     the radial velocities of the constant body twist over DT (``v_r = -u . rho / dt``)."""
     rng = np.random.default_rng(seed)
@@ -78,9 +78,9 @@ def _scans(n=500, seed=0, stamps=True):
     for k, T in enumerate((np.eye(4), T_MOTION)):
         xyz = apply_T(T, world)
         radar = np.zeros((len(xyz), 7), np.float32)
-        radar[:, :3], radar[:, 4] = xyz, -unit(xyz) @ rho / DT
+        radar[:, :3], radar[:, 4] = xyz, -unit(xyz) @ rho / dt
         obs.append(Observation(0, k, 0.1 * k, radar, None, Labels.empty(), RIG.calibration, None,
-                               radar_timestamp=(0.0, DT)[k] if stamps else None))
+                               radar_timestamp=(0.0, dt)[k] if stamps else None))
     return obs
 
 
@@ -104,6 +104,21 @@ def test_same_points_are_exact_with_stamps(kernel):
     t, r = _err(e)
     assert t < 1e-6 and r < 1e-5, (t, r)
     np.testing.assert_allclose(e.velocity, se3_log(inv_T(T_MOTION))[3:] / DT, atol=1e-4)
+    # 100 more static detections 20 m up in free space: no previous detection within 1 m, so they
+    # carry Doppler weight but no geometric weight, and the count of geometric inliers says so
+    a, b = _scans()
+    rng = np.random.default_rng(5)
+    sky = np.c_[rng.uniform(10, 30, (100, 2)), np.full(100, 20.0)]
+    rho = se3_log(inv_T(T_MOTION))[3:]
+    extra = np.zeros((100, 7), np.float32)
+    extra[:, :3], extra[:, 4] = sky, -unit(sky) @ rho / DT
+    extra[:20, 4] += 5.0  # 20 of them moving: rejected by the Doppler kernel too
+    b.radar = np.r_[b.radar, extra]
+    e = _pair([a, b], kernel=kernel)
+    assert e.info["n"] == 600 and 490 <= e.info["n_geometric"] <= 500
+    if kernel == "tukey":  # Tukey gives the movers weight 0 (Huber only less weight, and a bias)
+        assert 570 <= e.info["n_doppler"] <= 580
+        assert _err(e)[0] < 1e-6
 
 
 def test_interval_estimated_without_stamps():
@@ -169,3 +184,30 @@ def test_options_are_checked():
         assert make_estimator("em-dicp", lam=ok).lam == ok
     d = make_estimator("em-dicp", sigma_az_deg=2.0, sigma_el_deg=4.0)
     assert d.sigmas == (0.15, pytest.approx(np.deg2rad(2.0)), pytest.approx(np.deg2rad(4.0)), 0.1)
+
+
+def test_interval_bounds_iterations_and_no_stale_prior():
+    # the same motion over 0.35 s read as 0.1 s: 3.5 x nominal is above the default bound (3 x)
+    slow = _scans(stamps=False, dt=0.35)
+    e = _pair(slow)
+    assert e.T_cur_prev is None and e.reason == "interval out of bounds (0.350 s)"
+    assert _pair(slow, dt_bounds=(0.3, 4.0)).info["dt"] == pytest.approx(0.35, rel=1e-5)
+    # at least one iteration (0 used to fail inside the solver)
+    for bad in (0, 2.5):
+        with pytest.raises(ValueError, match="max_iterations must be an integer >= 1"):
+            make_estimator("em-dicp", max_iterations=bad)
+    assert _pair(_scans(), max_iterations=1).info["iterations"] == 1
+    # a refused pair forgets the previous estimate: after it, a pair without an em-vrr velocity has
+    # nothing to start from
+    a, b = _scans()
+    few = copy.copy(b)
+    few.index, few.radar = 2, b.radar[:5]
+    again = copy.copy(b)
+    again.index = 3
+    noisy = copy.copy(b)
+    noisy.index, noisy.radar = 4, b.radar.copy()
+    noisy.radar[:, 4] = np.random.default_rng(1).uniform(-20, 20, len(noisy.radar)).astype(np.float32)
+    est = make_estimator("em-dicp").estimate_sequence([a, b, few, again, noisy])
+    assert est[1].ok and est[2].reason.startswith("too few points in the current scan")
+    assert est[3].reason.startswith("too few points in the previous scan")
+    assert est[4].reason.startswith("no initial velocity")

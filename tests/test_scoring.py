@@ -177,3 +177,10 @@ def test_score_accumulation_rows():
     base = next(r for r in rows if r["ego"] == BASELINE)
     assert base["static_err_median_m"] > 0.4  # 0.5 m per frame of radar motion, unmoved
     assert next(r for r in rows if r["ego"] == "em-p")["static_err_median_m"] < 2e-5
+
+
+def test_score_accumulation_default_horizon_is_the_papers_five_scans():
+    rows = score_accumulation([world(6)], egos=["em-oracle"], dyns=["none"])
+    assert [r["scans"] for r in rows] == [5]
+    # 6 frames, 5 scans: past car points of ages 1..4 (frames 1-4 build up, frame 5 is full)
+    assert rows[0]["dynamic_points"] == 25 * (1 + 2 + 3 + 4 + 4)

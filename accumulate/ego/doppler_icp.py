@@ -153,6 +153,8 @@ class DopplerIcpEgo(PairwiseEstimator):
             raise ValueError(f"interval must be one of {INTERVALS}, got {interval!r}")
         if not 0.0 <= lam <= 1.0:
             raise ValueError(f"lam must be in [0, 1], got {lam!r}")
+        if int(max_iterations) != max_iterations or max_iterations < 1:
+            raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
         self.lam, self.kernel = float(lam), kernel
         self.geometry_threshold, self.doppler_threshold = float(geometry_threshold), float(doppler_threshold)
         self.sigma_v = float(sigma_v)
