@@ -365,7 +365,7 @@ def test_dyn_vkf_refits_without_outliers_and_drops_old_tracks():
     U = pts[:, :2] / np.linalg.norm(pts, axis=1)[:, None]
     v_true = 5.0 * np.array([np.cos(0.3), np.sin(0.3)])
     z = U @ v_true
-    z[:2] = [-3.0, 12.0]  # two outliers
+    z[:3] += [-8.0, 7.0, 1.5]  # three outliers, one of them only 1.5 m/s off (beyond the 1 m/s gate)
     z = z.astype(np.float32).astype(np.float64)
     corr = DopplerTrackCorrector()
     st = corr.prepare(_box_obs(pts.astype(np.float32), z), None, None)
@@ -374,7 +374,7 @@ def test_dyn_vkf_refits_without_outliers_and_drops_old_tracks():
     P0 = Rh @ np.diag([100.0, 0.09]) @ Rh.T
     v_all, _ = _info_update(np.zeros(2), P0, U, z, n, 0.15, 0.3)
     keep = np.abs(z - U @ v_all) <= 1.0
-    assert 0 < keep.sum() < len(z)
+    assert 0 < keep.sum() < len(z) and not keep[:3].any()
     v_keep, _ = _info_update(np.zeros(2), P0, U[keep], z[keep], n, 0.15, 0.3)
     np.testing.assert_allclose(st["vel"][0, :2], v_keep, rtol=1e-9, atol=1e-12)
     # an empty box: the track exists with its prior, velocity 0; unseen for 11 scans: gone
@@ -582,3 +582,21 @@ def test_dyn_gt_reference_without_labels_moves_nothing():
     c = accumulate_sequence(seq, "em-p", "dyn-gt", scans=3)[2]
     ego_only = accumulate_sequence(seq, "em-p", "none", scans=3)[2]
     np.testing.assert_array_equal(c.xyz, ego_only.xyz)
+
+
+def test_dyn_oracle_track_id_zero_in_row_zero():
+    """Track id 0 in object row 0, every point on it: each point moves by the object's motion."""
+    from accumulate.accumulator import Scan
+
+    frames = world(2)
+    for f in frames:
+        t, o = f.truth, f.truth.objects
+        order = [1, 0]  # the car first
+        t.objects = ObjectStates(np.array([0, 3]), o.cls[order], o.size[order], o.T_world_object[order],
+                                 o.velocity[order], o.angular_velocity[order])
+        t.radar_instance = np.zeros_like(t.radar_instance)  # every point on the car
+    s, r = frames
+    xyz = s.observation.radar[:, :3].astype(np.float64)
+    out = make_corrector("dyn-oracle").correct(xyz, Scan(s.observation, s.truth, None, 0.0, xyz),
+                                               Scan(r.observation, r.truth, None, 0.1, xyz))
+    np.testing.assert_allclose(out - xyz, np.tile(R_RADAR.T @ V_CAR * 0.1, (len(xyz), 1)), atol=1e-9)

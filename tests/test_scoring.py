@@ -184,3 +184,17 @@ def test_score_accumulation_default_horizon_is_the_papers_five_scans():
     assert [r["scans"] for r in rows] == [5]
     # 6 frames, 5 scans: past car points of ages 1..4 (frames 1-4 build up, frame 5 is full)
     assert rows[0]["dynamic_points"] == 25 * (1 + 2 + 3 + 4 + 4)
+
+
+def test_score_accumulation_ego_cost_is_the_per_frame_mean(monkeypatch):
+    """``ego_ms_per_frame``: the estimator's ms per frame, weighted by each sequence's frames."""
+    import accumulate.evaluation.accumulation as acc
+
+    real = acc.run_method
+    cost = iter([2.0, 5.0])
+    monkeypatch.setattr(acc, "run_method", lambda m, s: (real(m, s)[0], next(cost)))
+    second = world(4)
+    for f in second:
+        f.observation.sequence = 1
+    rows = acc.score_accumulation([world(2), second], egos=["em-oracle"], dyns=["none"], scans=2)
+    assert rows[0]["ego_ms_per_frame"] == pytest.approx((2.0 * 2 + 5.0 * 4) / 6)

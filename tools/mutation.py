@@ -315,6 +315,8 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "searchsorted never returns a negative index: the lower clip is never reached"),
         ("pos = np.clip(np.searchsorted(ids, tp), 0, len(ids) - 1)", "0 -> (-1)",
          "searchsorted never returns a negative index: the lower clip is never reached"),
+        ("out=np.zeros((len(xyz), 2)), where=r[:, None] > 0)", "0 -> (-1)",
+         "changes only a detection at the radar's own origin (r = 0), which no label box contains"),
     ],
     "accumulate/accumulator.py": [
         ('if not getattr(self.corrector, "causal", True):', "True -> False",
