@@ -187,7 +187,8 @@ def test_score_accumulation_default_horizon_is_the_papers_five_scans():
 
 
 def test_score_accumulation_ego_cost_is_the_per_frame_mean(monkeypatch):
-    """``ego_ms_per_frame``: the estimator's ms per frame, weighted by each sequence's frames."""
+    """``ego_ms_per_frame``: the estimator's ms per frame, weighted by each sequence's frames;
+    ``ms_per_frame``: the accumulation's wall clock per frame (both read here from fixed clocks)."""
     import accumulate.evaluation.accumulation as acc
 
     real = acc.run_method
@@ -196,5 +197,9 @@ def test_score_accumulation_ego_cost_is_the_per_frame_mean(monkeypatch):
     second = world(4)
     for f in second:
         f.observation.sequence = 1
+    clock = iter(np.arange(100) * 0.5)  # every reading of the clock 0.5 s after the last
+    monkeypatch.setattr(acc.time, "perf_counter", lambda: float(next(clock)))
     rows = acc.score_accumulation([world(2), second], egos=["em-oracle"], dyns=["none"], scans=2)
     assert rows[0]["ego_ms_per_frame"] == pytest.approx((2.0 * 2 + 5.0 * 4) / 6)
+    # the accumulation's own cost: 0.5 s per sequence on this clock, over the 6 frames
+    assert rows[0]["ms_per_frame"] == pytest.approx(1e3 * 2 * 0.5 / 6)
