@@ -203,3 +203,18 @@ def test_score_accumulation_ego_cost_is_the_per_frame_mean(monkeypatch):
     assert rows[0]["ego_ms_per_frame"] == pytest.approx((2.0 * 2 + 5.0 * 4) / 6)
     # the accumulation's own cost: 0.5 s per sequence on this clock, over the 6 frames
     assert rows[0]["ms_per_frame"] == pytest.approx(1e3 * 2 * 0.5 / 6)
+
+
+def test_run_method_cost_and_selection_details(lidar_drive, monkeypatch):
+    import accumulate.evaluation.ego as ev
+
+    clock = iter(np.arange(100) * 0.5)  # each reading 0.5 s after the last
+    monkeypatch.setattr(ev.time, "perf_counter", lambda: float(next(clock)))
+    assert ev.run_method("em-p", lidar_drive)[1] == pytest.approx(1e3 * 0.5 / 4)  # ms per frame
+    assert ev.run_method("em-p", lidar_drive[:1])[1] == pytest.approx(1e3 * 0.5)
+    # a single name is not "all": no baseline added
+    chosen, _ = select_estimators(lidar_drive, "em-p")
+    assert [m.name for m in chosen] == ["em-p"]
+    # data_allows reads a generator once
+    obs_only = (f.observation for f in lidar_drive)
+    assert data_allows(obs_only) == {"lidar": True, "truth": False}
