@@ -394,14 +394,16 @@ def test_dyn_vkf_correction_applies_the_reference_velocity_above_min_speed():
     from accumulate.accumulator import Scan
 
     corr = DopplerTrackCorrector(min_speed=0.3)
-    xyz = np.array([[1.0, 2.0, 0.0], [3.0, 4.0, 0.0], [5.0, 6.0, 0.0], [7.0, 8.0, 0.0]])
-    scan = Scan(None, None, {"track_of_point": np.array([4, 9, -1, 2]), "ids": np.array([], np.int64),
+    xyz = np.array([[1.0, 2.0, 0.0], [3.0, 4.0, 0.0], [5.0, 6.0, 0.0], [7.0, 8.0, 0.0], [9.0, 1.0, 0.0]])
+    scan = Scan(None, None, {"track_of_point": np.array([4, 9, -1, 2, 1]), "ids": np.array([], np.int64),
                              "vel": np.zeros((0, 3))}, 0.1, xyz)
-    ref = Scan(None, None, {"track_of_point": np.zeros(0, np.int64), "ids": np.array([2, 4, 6]),
-                            "vel": np.array([[0.2, 0.0, 0.0], [3.0, -1.0, 0.0], [5.0, 5.0, 0.0]])}, 0.35, xyz)
+    ref = Scan(None, None, {"track_of_point": np.zeros(0, np.int64), "ids": np.array([1, 2, 4, 6]),
+                            "vel": np.array([[0.0, 2.0, 0.0], [0.2, 0.0, 0.0], [3.0, -1.0, 0.0], [5.0, 5.0, 0.0]])},
+               0.35, xyz)
     out = corr.correct(xyz, scan, ref)
     np.testing.assert_allclose(out[0], xyz[0] + np.array([3.0, -1.0, 0.0]) * 0.25)  # track 4 moved
-    np.testing.assert_array_equal(out[1:], xyz[1:])  # 9: not in the reference; -1: none; 2: below min_speed
+    np.testing.assert_allclose(out[4], xyz[4] + np.array([0.0, 2.0, 0.0]) * 0.25)  # track 1 (row 0) too
+    np.testing.assert_array_equal(out[1:4], xyz[1:4])  # 9: not in the reference; -1: none; 2: below min_speed
     ref.state["ids"] = np.array([], np.int64)
     ref.state["vel"] = np.zeros((0, 3))
     np.testing.assert_array_equal(corr.correct(xyz, scan, ref), xyz)
