@@ -311,6 +311,9 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "_factor returns None for the None before it"),
     ],
     "accumulate/dynamic.py": [
+        ('if len(D) == 0 or len(r["track"]) == 0:', "0 -> (-1)",
+         "correct() calls motions() only for a scan with points in its boxes, so D is never empty (the second "
+         "test's mutant is killed: a reference without labels)"),
         ('pos = np.clip(np.searchsorted(r["track"][order], s["track"]), 0, len(order) - 1)', "0 -> (-1)",
          "searchsorted never returns a negative index: the lower clip is never reached"),
         ("pos = np.clip(np.searchsorted(ids, tp), 0, len(ids) - 1)", "0 -> (-1)",
