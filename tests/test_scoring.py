@@ -218,3 +218,22 @@ def test_run_method_cost_and_selection_details(lidar_drive, monkeypatch):
     # data_allows reads a generator once
     obs_only = (f.observation for f in lidar_drive)
     assert data_allows(obs_only) == {"lidar": True, "truth": False}
+
+
+def test_chamfer_defaults_and_tiny_clouds(lidar_drive):
+    """Defaults: [3, 50] m, ground cut 0.3 m above the ground height. A one-point cloud is a cloud;
+    an empty one (either frame) gives NaN."""
+    obs = copy.deepcopy(lidar_drive[0].observation)
+    rng = np.random.default_rng(3)
+    ground = np.c_[rng.uniform(5, 15, (200, 2)), np.full(200, -1.6)]
+    pts = np.r_[ground, [[4.0, 0.0, 1.0], [2.5, 0.0, 1.0], [10.0, 0.0, -1.6 + 0.45], [10.0, 1.0, -1.6 + 0.25]]]
+    obs.lidar, obs.labels = np.c_[pts, np.zeros(len(pts))].astype(np.float32), Labels.empty()
+    kept = static_lidar_points(obs)
+    np.testing.assert_allclose(kept, pts[[200, 202]], atol=1e-6)  # 4 m kept, 2.5 m not; 0.45 m up kept, 0.25 not
+    assert symmetric_chamfer(np.array([[0.0, 0.0, 0.0]]), np.array([[3.0, 4.0, 0.0]])) == pytest.approx(5.0)
+    one, empty = copy.copy(obs), copy.copy(obs)
+    one.lidar = np.array([[10.0, 0.0, 1.0, 0.0]], np.float32)
+    empty.lidar = np.zeros((0, 4), np.float32)
+    cd = LidarChamfer([one, one, empty, one], ground_clearance=None)
+    assert cd.scd(1, np.eye(4)) == pytest.approx(0.0, abs=1e-9)
+    assert np.isnan(cd.scd(2, np.eye(4))) and np.isnan(cd.scd(3, np.eye(4)))  # current / previous empty
