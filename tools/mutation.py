@@ -303,6 +303,9 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("out=np.zeros((len(xyz), 2)), where=r[:, None] > 0)", "0 -> (-1)",
          "changes only a detection at the radar's own origin (r = 0), which no label box contains"),
     ],
+    "accumulate/evaluation/chamfer.py": [
+        ("keep = static & (r >= min_range) & (r <= max_range)", "(r < max_range)", _EQUALITY),
+    ],
     "accumulate/accumulator.py": [
         ('if not getattr(self.corrector, "causal", True):', "True -> False",
          "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
