@@ -265,7 +265,7 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
          "a detection without a correspondence has geometric weight 0 and no geometric cost (np.where(has, ...))"),
         ("if radar is None or len(radar) == 0:", "0 -> (-1)",
          "an empty scan then becomes a scan of 0 points, refused by the same min_points check with the same reason"),
-        ("        it = 0", "0 -> (-1)", "max_iterations >= 1 (checked): the loop always assigns it"),
+        ("it = 0", "0 -> (-1)", "max_iterations >= 1 (checked): the loop always assigns it"),
         ("np.where(has, robust_cost(m_, cg, kern), 0.0)", "0.0 -> 1.0",
          "adds the same constant (one per detection without a correspondence, fixed within an iteration) to "
          "both costs a step is judged by"),
