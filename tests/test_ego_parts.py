@@ -364,3 +364,26 @@ def test_em_so_refit_on_three_and_trimming_down_to_three():
     e = _run("em-so", obs, classes=("bicycle_rack", "truck", "motor", "moped_scooter"), trim_factor=2.0)
     assert e.info["n_used"] == 3 and sorted(e.info["track_ids"].tolist()) == [10, 13, 14]
     np.testing.assert_allclose(e.T_cur_prev, T_MOTION, atol=1e-12)
+
+
+def test_gicp_documented_defaults_and_point_counts():
+    """The preprocessing choices the module docstring documents, and the point-count limits."""
+    from accumulate.ego.gicp import DEFAULTS
+
+    assert DEFAULTS["lidar"] == dict(min_range=3.0, max_range=80.0, ground_clearance=0.3, downsampling_resolution=0.25,
+                                     num_neighbors=20, max_correspondence_distance=0.5,
+                                     coarse_correspondence_distance=2.0, min_inliers=200, min_inlier_fraction=0.3)
+    assert DEFAULTS["radar"] == dict(min_range=0.5, max_range=np.inf, ground_clearance=None,
+                                     downsampling_resolution=0.05, num_neighbors=8, max_correspondence_distance=2.0,
+                                     coarse_correspondence_distance=None, min_inliers=10, min_inlier_fraction=0.1)
+    g = make_estimator("em-g-radar")
+    obs = _radar_pair()[0]
+    eight = copy.copy(obs)
+    eight.radar = obs.radar[:8]  # exactly num_neighbors points: enough to preprocess
+    assert g.prepare(eight) is not None
+    eight.radar = obs.radar[:7]
+    assert g.prepare(eight) is None
+    no_lidar = copy.copy(obs)
+    no_lidar.lidar = None
+    assert make_estimator("em-g-lidar").prepare(no_lidar) is None
+    assert _run("em-g-lidar", [no_lidar, no_lidar]).reason == "no lidar points"

@@ -306,6 +306,12 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
     "accumulate/evaluation/chamfer.py": [
         ("keep = static & (r >= min_range) & (r <= max_range)", "(r < max_range)", _EQUALITY),
     ],
+    "accumulate/ego/gicp.py": [
+        ('close = np.einsum("ij,ij->i", xyz[:, :2], xyz[:, :2]) < near * near', "<= near * near", _EQUALITY),
+        ("return xyz[xyz[:, 2] > z_ground + clearance]", ">= z_ground + clearance", _EQUALITY),
+        ("if cloud is None or len(cloud) == 0:", "0 -> (-1)",
+         "an empty cloud then crops to no points and is refused by the num_neighbors check with the same None"),
+    ],
     "accumulate/accumulator.py": [
         ('if not getattr(self.corrector, "causal", True):', "True -> False",
          "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
