@@ -305,6 +305,9 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
     ],
     "accumulate/evaluation/chamfer.py": [
         ("keep = static & (r >= min_range) & (r <= max_range)", "(r < max_range)", _EQUALITY),
+        ("len(self.points[k]) == 0 or len(self.points[k - 1]) == 0:", "1 -> 0",
+         "(the k - 1 one; k < 0 is killed) an empty previous frame still gives NaN: the mean over its empty "
+         "query set"),
     ],
     "accumulate/ego/gicp.py": [
         ('close = np.einsum("ij,ij->i", xyz[:, :2], xyz[:, :2]) < near * near', "<= near * near", _EQUALITY),
