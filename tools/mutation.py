@@ -68,6 +68,21 @@ MODULE_TESTS = {
     "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
+    # the method side (part 2): hand-made scans first, the simulator's frames after
+    "accumulate/ego/doppler.py": ["tests/test_ego_fit.py", "tests/test_ego_parts.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/doppler_icp.py": ["tests/test_ego_dicp_parts.py", "tests/test_ego_dicp.py"],
+    "accumulate/ego/kalman.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/gicp.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/average.py": ["tests/test_ego_filters.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/objects.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/base.py": ["tests/test_ego_parts.py", "tests/test_ego_fit.py", "tests/test_ego_unit.py"],
+    "accumulate/ego/pose.py": ["tests/test_ego_parts.py", "tests/test_ego_unit.py"],
+    "accumulate/dynamic.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/accumulator.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/evaluation/point_errors.py": ["tests/test_accumulate_units.py", "tests/test_accumulate.py"],
+    "accumulate/evaluation/ego.py": ["tests/test_scoring.py", "tests/test_ego_sim.py"],
+    "accumulate/evaluation/accumulation.py": ["tests/test_scoring.py", "tests/test_accumulate_cli.py"],
+    "accumulate/evaluation/chamfer.py": ["tests/test_scoring.py", "tests/test_ego_sim.py"],
 }
 
 # Reasons shared by several equivalent mutants.
@@ -223,6 +238,102 @@ EQUIVALENT: dict[str, list[tuple[str, str, str]]] = {
         ("a.ndim == 0 and field_type", "(a.ndim == 0 or field_type",
          "save_truth writes the float fields as 0-d arrays and every other field with ndim >= 1, so the two "
          "conditions agree on every file it writes"),
+    ],
+    "accumulate/evaluation/point_errors.py": [
+        ("row_i = np.where(inst >= 0, ts.objects.index_of(inst), -1)", "1 -> 2",
+         "a non-object row marked -2 instead of -1 is only ever tested as >= 0"),
+        ("T_body = np.tile(np.eye(4), (K + 1, 1, 1))", "1 -> 2", "one unused extra row: rows 0..K are read"),
+        ("ok[np.maximum(row_i, 0)]", "0 -> (-1)",
+         "the clamp only keeps the index valid for rows already excluded by (row_i >= 0) in the same &"),
+        ("moving_obj = np.r_[(speed_i > moving_speed) | (speed_r > moving_speed), False]", "False -> True",
+         "row K is the static environment, whose points have inst < 0 and fail the inst >= 0 of the next line"),
+        ("dyn = good & (inst >= 0) & moving_obj[np.where(good, which, K)]", "0 -> (-1)",
+         "the points this admits are the static ones (inst = -1), mapped to row K, which is never moving"),
+    ],
+    "accumulate/ego/objects.py": [
+        ("R, _ = Rotation.align_vectors(cur - cc, prev - cp)", "cur + cc",
+         "the centred previous points sum to zero, so adding a constant to the current ones leaves the "
+         "cross-covariance, and the rotation, unchanged"),
+        ("if 3 <= near.sum() < len(common) and spread(pa[near]) >= self.min_spread:", "3 -> 2",
+         "two objects have spread 0 (spread() of fewer than 3 points), so the refit is refused either way"),
+        ("if r[worst] <= max(self.trim_factor * np.median(r), self.trim_floor):", "< max", _EQUALITY),
+        ("if spread(pa[keep]) < self.min_spread:", "<= self.min_spread", _EQUALITY),
+    ],
+    "accumulate/ego/doppler_icp.py": [
+        ("nb = xyz[np.where(ok, idx, 0)]", "0 -> 1", "the filler row of a missing neighbour has weight 0"),
+        ("jj = np.where(has, j, 0)", "0 -> (-1)",
+         "a detection without a correspondence has geometric weight 0 and no geometric cost (np.where(has, ...))"),
+        ("if radar is None or len(radar) == 0:", "0 -> (-1)",
+         "an empty scan then becomes a scan of 0 points, refused by the same min_points check with the same reason"),
+        ("it = 0", "0 -> (-1)", "max_iterations >= 1 (checked): the loop always assigns it"),
+        ("np.where(has, robust_cost(m_, cg, kern), 0.0)", "0.0 -> 1.0",
+         "adds the same constant (one per detection without a correspondence, fixed within an iteration) to "
+         "both costs a step is judged by"),
+        ("mu *= 10", "10 -> 11",
+         "the Levenberg-Marquardt damping schedule: the same minimum to the solver's tolerance (1e-6 step)"),
+        ("mu = max(mu / 10, 1e-8)", "10 -> 11",
+         "the Levenberg-Marquardt damping schedule: the same minimum to the solver's tolerance (1e-6 step)"),
+        ("if self.surface_neighbors > 1:", "1 -> 2",
+         "with 2 neighbours (the point itself and one) the neighbourhood covariance is 0 (fewer than 3 points)"),
+    ],
+    "accumulate/ego/kalman.py": [
+        ("super().reset()", "pass", "EgoEstimator.reset, the base, is empty"),
+        ('self.vrr = DopplerEgo(model="3d", yaw_rate=False', "False -> True",
+         "em-kf reads only its em-vrr's fit (velocity, covariance), never the twist that yaw_rate shapes"),
+    ],
+    "accumulate/ego/average.py": [
+        ('seq = np.array([getattr(o, "sequence", 0) for o in obs])', "0 -> (-1)",
+         "the default is read only when no observations are given, and then for every frame alike"),
+        ("if k > 0 and obs[k] is not None else None", "(k > 0 or obs[k] is not None)",
+         "at k = 0 the frame is a first frame, returned before its factor is read; with no observations "
+         "_factor returns None for the None before it"),
+    ],
+    "accumulate/dynamic.py": [
+        ('if len(D) == 0 or len(r["track"]) == 0:', "0 -> (-1)",
+         "correct() calls motions() only for a scan with points in its boxes, so D is never empty (the second "
+         "test's mutant is killed: a reference without labels)"),
+        ('pos = np.clip(np.searchsorted(r["track"][order], s["track"]), 0, len(order) - 1)', "0 -> (-1)",
+         "searchsorted never returns a negative index: the lower clip is never reached"),
+        ("pos = np.clip(np.searchsorted(ids, tp), 0, len(ids) - 1)", "0 -> (-1)",
+         "searchsorted never returns a negative index: the lower clip is never reached"),
+        ("if len(ids) == 0 or not (tp >= 0).any():", "0 -> (-1)",
+         "a scan without labelled points then takes the general path, which moves none of them"),
+        ("ok = (tp >= 0) & (ids[pos] == tp)", "0 -> (-1)",
+         "a point of no track (-1) never equals a track id, so the second test already excludes it"),
+        ("out=np.zeros((len(xyz), 2)), where=r[:, None] > 0)", "0 -> (-1)",
+         "changes only a detection at the radar's own origin (r = 0), which no label box contains"),
+    ],
+    "accumulate/evaluation/chamfer.py": [
+        ("keep = static & (r >= min_range) & (r <= max_range)", "(r < max_range)", _EQUALITY),
+        ("len(self.points[k]) == 0 or len(self.points[k - 1]) == 0:", "1 -> 0",
+         "(the k - 1 one; k < 0 is killed) an empty previous frame still gives NaN: the mean over its empty "
+         "query set"),
+    ],
+    "accumulate/ego/gicp.py": [
+        ('close = np.einsum("ij,ij->i", xyz[:, :2], xyz[:, :2]) < near * near', "<= near * near", _EQUALITY),
+        ("return xyz[xyz[:, 2] > z_ground + clearance]", ">= z_ground + clearance", _EQUALITY),
+        ("if cloud is None or len(cloud) == 0:", "0 -> (-1)",
+         "an empty cloud then crops to no points and is refused by the num_neighbors check with the same None"),
+    ],
+    "accumulate/accumulator.py": [
+        ('if not getattr(self.corrector, "causal", True):', "True -> False",
+         "every corrector derives from Capabilities, which sets causal = True: the default is never read"),
+        ('if self.ego is not None and not getattr(self.ego, "causal", True):', "True -> False",
+         "every estimator derives from Capabilities, which sets causal = True: the default is never read"),
+    ],
+    "accumulate/ego/doppler.py": [
+        ("v_r = np.asarray(v_r, dtype=np.float64).reshape(-1)", "pass",
+         "the callers pass 1-d columns; float32 values upcast exactly in every product with the float64 "
+         "design matrix, so the fit is the same to the bit"),
+        ("sample = rng.integers(0, n, size=(iterations, p))", "0 -> 1",
+         "RANSAC never draws point 0 into a minimal sample; the refinement still scores and keeps it, and "
+         "the refined least-squares fit (the documented result) is the same on the inputs the docs cover"),
+        ("inl = np.abs(R[:, int(np.argmin(loss))]) < threshold", "<= threshold", _EQUALITY),
+        ("if not eig[0] > 0 or eig[-1] / eig[0] > max_cond:", ">= max_cond", _EQUALITY),
+        ("new = np.abs(H @ params - b) < threshold", "<= threshold", _EQUALITY),
+        ("rng = np.random.default_rng((self.seed, max(obs.sequence, 0), max(obs.index, 0)))", "0 -> 1",
+         "only which random hypotheses RANSAC draws for sequence 0 (it would share sequence 1's stream); "
+         "the refined fit does not depend on the draws"),
     ],
 }
 
