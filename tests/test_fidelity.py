@@ -16,11 +16,6 @@ from radsim.cli import main
 from radsim.fidelity import (ATTRIBUTES, CSV_COLUMNS, ScanStatistics, compare, ks_distance, ks_resolution,
                              measure_real, measure_synthetic, quantile, scan_attributes, wasserstein_distance)
 
-EXAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "vod_example"
-needs_example = pytest.mark.skipif(not EXAMPLE.is_dir(), reason=f"the real VoD example frames are not at {EXAMPLE} "
-                                                                "(../shared of the project checkout)")
-
-
 def _read_csv(path: Path) -> dict[str, dict]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -28,10 +23,9 @@ def _read_csv(path: Path) -> dict[str, dict]:
     return {r["attribute"]: r for r in rows}
 
 
-@needs_example
-def test_fidelity_command_on_the_real_example_frames(tmp_path, capsys):
+def test_fidelity_command_on_the_real_example_frames(vod_example, tmp_path, capsys):
     out = tmp_path / "report"
-    rc = main(["fidelity", "--real", str(EXAMPLE), "--scenario", "urban", "--seeds", "1", "--frames", "3",
+    rc = main(["fidelity", "--real", str(vod_example), "--scenario", "urban", "--seeds", "1", "--frames", "3",
                "--out", str(out), "--no-progress"])
     assert rc == 0
     rows = _read_csv(out / "fidelity.csv")
@@ -47,13 +41,12 @@ def test_fidelity_command_on_the_real_example_frames(tmp_path, capsys):
     assert "| range |" in md and "Static share" in md and "fidelity.png" in md
 
 
-@needs_example
-def test_histogram_distances_are_exact_to_their_stated_resolution():
+def test_histogram_distances_are_exact_to_their_stated_resolution(vod_example):
     """KS and Wasserstein from the fixed histograms against scipy on the raw values: KS within the
     largest single-bin share, Wasserstein within one bin width, quantiles within half a bin."""
     from radsim.datasets.vod_files import read_bin
 
-    real_scans = [read_bin(p, 7) for p in sorted((EXAMPLE / "radar" / "training" / "velodyne").glob("*.bin"))]
+    real_scans = [read_bin(p, 7) for p in sorted((vod_example / "radar" / "training" / "velodyne").glob("*.bin"))]
     sim = Simulator("urban", seed=0, lidar=False)
     syn_scans = [sim.frame(j).radar for j in (0, 50, 100)]
     real, syn = ScanStatistics(), ScanStatistics()
@@ -121,8 +114,7 @@ def test_synthetic_frames_are_spread_over_the_drive():
     assert st.scans == 2
 
 
-@needs_example
-def test_calibrated_vod_preset_stays_close_to_the_real_scans():
+def test_calibrated_vod_preset_stays_close_to_the_real_scans(vod_example):
     """Regression guard of the calibration: KS <= 0.15 against the three real scans for range,
     azimuth, elevation and RCS (the benchmark's target is 0.10 with 10 scans per sequence; see
     benchmarks/results/fidelity_vod.md). Three scans per sequence (start, middle, end of each 20 s
@@ -130,7 +122,7 @@ def test_calibrated_vod_preset_stays_close_to_the_real_scans():
     ~1.36 / sqrt(4800) = 0.02, and 2, 3, 4, 5 and 10 scans per sequence give KS within 0.05 of
     each other (azimuth 0.090-0.138, the others <= 0.10); what the guard is for, a model that lost
     its antenna pattern, CFAR or calibrated RCS, moves an attribute's KS by 0.1-0.3."""
-    real = measure_real(EXAMPLE, progress=False)
+    real = measure_real(vod_example, progress=False)
     syn = measure_synthetic(("urban", "intersection"), seeds=3, frames=3, progress=False)
     rows = {r["attribute"]: r for r in compare(real, syn)}
     for key in ("range", "azimuth", "elevation", "rcs"):

@@ -8,6 +8,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -170,14 +171,17 @@ class _Forgetful(dict):
         pass
 
 
-def test_workers_and_chunks_give_identical_bytes(small, radar_only, tmp_path, monkeypatch):
-    """Two worker processes, and units of 1 or 3 frames (whose stacks need the scans of the unit
-    before: recomputed radar-only, or kept from the unit this process wrote before), write the
-    very same tree."""
+def test_workers_give_identical_bytes(small, tmp_path):
+    """Two worker processes, units of 3 frames, write the very same tree as one process."""
     out, _ = small
     other = tmp_path / "w2"
     gen.generate(other, **SMALL, workers=2, chunk=3)
     assert tree_bytes(other) == tree_bytes(out)
+
+
+def test_chunks_give_identical_bytes(radar_only, tmp_path, monkeypatch):
+    """Units of 1 or 3 frames (whose stacks need the scans of the unit before: recomputed
+    radar-only, or kept from the unit this process wrote before) write the very same tree."""
     other = tmp_path / "c3"
     gen.generate(other, **RADAR, chunk=3)  # the second unit continues the first in this process
     assert tree_bytes(other) == tree_bytes(radar_only)
@@ -290,11 +294,13 @@ def test_a_killed_run_shows_no_partial_file_and_resumes(tmp_path):
     assert tree_bytes(part) == want
 
 
-def test_refuses_a_folder_radsim_did_not_write(vod_example, tmp_path, capsys):
-    """A copy of real VoD frames (no radsim.json) is never written into; nor is the working folder
-    (--out ''); each with one line naming the option and the folder."""
+def test_refuses_a_folder_radsim_did_not_write(radar_only, tmp_path, capsys):
+    """A VoD tree without radsim.json (as real VoD: here a generated one with it removed, so the
+    test needs no real data) is never written into; nor is the working folder (--out ''); each with
+    one line naming the option and the folder."""
     fake = tmp_path / "fakevod"
-    shutil.copytree(vod_example, fake)
+    shutil.copytree(radar_only, fake)
+    (fake / "radsim.json").unlink()
     before = checksums(fake)
     assert cli_main(["generate", "--out", str(fake), "--frames", "5", "--no-lidar", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -399,3 +405,87 @@ def test_truth_sidecar_bytes_equal_zipfiles(small):
         np.testing.assert_array_equal(back.radar_true_xyz, truth.radar_true_xyz)
         np.testing.assert_array_equal(back.lidar_point_time, truth.lidar_point_time)
         assert len(back.objects.track_id) == len(truth.objects.track_id)
+
+
+# ------------------------------------------------------------------------------ arguments and planning
+@pytest.mark.parametrize("kwargs, problem", [
+    (dict(sequences=0), "sequences must be an integer >= 1, got 0"),
+    (dict(sequences=1.5), "sequences must be an integer >= 1, got 1.5"),
+    (dict(frames=0), "frames must be an integer >= 1, got 0"),
+    (dict(workers=0), "workers must be an integer >= 1, got 0"),
+    (dict(gap=0), "gap must be an integer >= 1, got 0"),
+    (dict(seed=-1), "seed must be an integer >= 0, got -1"),
+    (dict(chunk=0), "chunk must be an integer >= 1 (frames per work unit), got 0"),
+    (dict(chunk=2.5), "chunk must be an integer >= 1 (frames per work unit), got 2.5"),
+    (dict(split=(0.5, -0.1, 0.6)), "split fractions must be three non-negative numbers"),
+    (dict(split=(0, 0, 0)), "split fractions must be three non-negative numbers"),
+    (dict(split=(1, 1)), "split fractions must be three non-negative numbers"),
+    (dict(odometry=object()), "simulator options must be JSON-able to be recorded in radsim.json"),
+])
+def test_bad_arguments_are_refused_before_anything_is_written(tmp_path, kwargs, problem):
+    out = tmp_path / "ds"
+    args = dict(scenario="straight", frames=2, lidar=False, progress=False)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=re.escape(problem)):
+        gen.generate(out, **args)
+    assert not out.exists()
+    # the smallest allowed values are fine (seed 0, one sequence, one frame, gap 1, chunk 1)
+    if "chunk" in kwargs:
+        gen.generate(out, scenario="straight", frames=1, seed=0, gap=1, chunk=1, lidar=False, progress=False)
+        assert (out / "radar/training/velodyne/00000.bin").is_file()
+
+
+def test_split_rounds_half_up_and_keeps_one_train_sequence():
+    """round(f n) half up for val and test (0.15 x 10 = 1.5 -> 2; 0.25 x 10 = 2.5 -> 3), train the
+    rest; with too few sequences val or test give way (test first, unless val is larger) so that one
+    train sequence remains."""
+    assert gen.split_sequences(10) == ["train"] * 5 + ["val"] * 2 + ["test"] * 3
+    assert gen.split_sequences(3, (1, 1, 1)) == ["train", "val", "test"]
+    assert gen.split_sequences(2, (0, 1, 1)) == ["train", "val"]  # val 1, test 1: test gives way on a tie
+    assert gen.split_sequences(1, (0, 1, 3)) == ["train"]
+    assert gen.split_sequences(2, (0, 3, 1)) == ["train", "val"]  # val (2) is larger: it gives way
+    assert gen.split_sequences(4, (2, 1, 1)) == ["train", "train", "val", "test"]  # scale-free fractions
+
+
+def test_default_units_balance_the_slots(tmp_path):
+    """No chunk given: one unit per sequence on one slot; on more slots units of
+    max(50, ceil(total / (3 slots))) frames (so about 3 per slot, none under 50)."""
+    spec = dict(scenario="urban", sequences=2, frames=300, seed=0, lidar=False, gap=1, split=[1, 0, 0], options={})
+    meta = {"generator": spec, "sequences": [{"sequence": s, "first_frame": 301 * s, "frames": 300} for s in (0, 1)]}
+    sizes = lambda units: [u.stop - u.start for u in units]  # noqa: E731
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=1)) == [300, 300]
+    # 2 slots: ceil(600 / 6) = 100 frames a unit
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=2)) == [100] * 6
+    # 8 slots: ceil(600 / 24) = 25 -> at least 50 frames a unit
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=8)) == [50] * 12
+    # nearly equal chunks: 300 frames in units of about 70 -> 5 units of 60
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=1, chunk=70)) == [60] * 10
+
+
+def test_resume_errors_and_unit_callbacks(tmp_path):
+    """A radsim.json that is not JSON, or not an object, cannot be resumed (named); every unit that
+    was written is reported to on_unit with the frames it wrote, a unit already complete with 0."""
+    out = tmp_path / "ds"
+    seen = []
+    meta = gen.generate(out, scenario="straight", frames=3, seed=0, chunk=2, lidar=False, progress=False,
+                        on_unit=lambda result, where: seen.append((result.start, result.stop, result.written)))
+    assert sorted(seen) == [(0, 2, 2), (2, 3, 1)]  # 3 frames in 2 units: bounds round(k 3 / 2) = 0, 2, 3
+    assert isinstance(meta, dict) and meta["generator"]["frames"] == 3
+    seen.clear()
+    (out / "radar_5frames/training/velodyne/00001.bin").unlink()  # the first unit is incomplete
+    gen.generate(out, scenario="straight", frames=3, seed=0, chunk=2, lidar=False, progress=False,
+                 on_unit=lambda result, where: seen.append((result.start, result.stop, result.written)))
+    assert seen == [(0, 2, 1)]  # only the incomplete unit runs, and writes only its missing frame
+    good = (out / "radsim.json").read_text()
+    for text, problem in (("{", "cannot resume: existing radsim.json is not JSON"),
+                          ("[1]", "holds a different dataset (radsim.json differs in everything)")):
+        (out / "radsim.json").write_text(text)
+        with pytest.raises(VodFormatError, match=re.escape(problem)):
+            gen.generate(out, scenario="straight", frames=3, seed=0, chunk=2, lidar=False, progress=False)
+    (out / "radsim.json").write_text(good)
+    # a leftover temporary file of a killed run is removed when the run resumes, and only it
+    stale = out / "lidar/training/pose/.00001.json.x1y2.tmp"
+    stale.write_text("half")
+    keep = out / "lidar/training/pose/.notes"
+    keep.write_text("mine")
+    assert gen._remove_stale_temp_files(out) == 1 and not stale.exists() and keep.exists()
