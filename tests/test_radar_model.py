@@ -302,6 +302,8 @@ def test_interference_map_sums_spread_power_exactly():
         ov = np.clip(np.minimum(hi[sp], x1[i]) - np.maximum(lo[sp], x0[i]), 0, None)
         want += (power[sp] * ov / (hi[sp] - lo[sp])).sum()
         assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-9)
+    # an empty or reversed window holds nothing
+    assert np.all(imap.window(qb, x0, x0) == 0.0) and np.all(imap.window(qb, x1, x0) == 0.0)
 
 
 def test_cfar_threshold_follows_the_interference_of_the_training_cells():
@@ -526,27 +528,45 @@ def test_false_alarm_counts_follow_configured_rate():
     empty = make_returns(np.zeros((0, 3)))
     rng = np.random.default_rng(4)
     scans = 400
-    counts, ranges, vs = [], [], []
+    counts, ranges, vs, sin_az, sin_el, snr, rcs = [], [], [], [], [], [], []
     for _ in range(scans):
         det = m.detect(empty, rng)
         assert np.all(det.instance == FALSE_ALARM) and np.all(np.isnan(det.true_xyz))
         counts.append(len(det))
         ranges.append(np.linalg.norm(det.xyz, axis=1))
         vs.append(det.v_r)
+        sin_az.append(det.xyz[:, 1] / np.hypot(det.xyz[:, 0], det.xyz[:, 1]))
+        sin_el.append(det.xyz[:, 2] / ranges[-1])
+        snr.append(det.snr_db)
+        rcs.append(det.rcs_dbsm)
     counts = np.array(counts)
     total = counts.sum()
     assert abs(total - scans * lam) < 4.5 * math.sqrt(scans * lam)  # Poisson(scans * lam)
     # Poisson dispersion: sum (k - lam)^2 / lam ~ chi2(scans - 1)
     disp = np.sum((counts - counts.mean()) ** 2) / counts.mean()
     assert stats.chi2.ppf(1e-5, scans - 1) < disp < stats.chi2.ppf(1 - 1e-5, scans - 1)
-    # uniform over the cell grid: uniform in range and in radial velocity
+    # uniform over the cell grid: uniform in range, in radial velocity and in the direction cosines
+    # sin(az), sin(el) over the FoV (the cells are uniform in those)
+    sa, se = math.sin(cfg.az_fov_deg * DEG), math.sin(cfg.el_fov_deg * DEG)
     for x, lo, hi in ((np.concatenate(ranges), cfg.range_min_m, cfg.range_max_m),
-                      (np.concatenate(vs), -cfg.v_max_mps, cfg.v_max_mps)):
+                      (np.concatenate(vs), -cfg.v_max_mps, cfg.v_max_mps),
+                      (np.concatenate(sin_az), -sa, sa), (np.concatenate(sin_el), -se, se)):
         h = np.histogram(x, bins=10, range=(lo, hi))[0]
         assert h.sum() == total
         assert stats.chisquare(h).pvalue > 1e-5
-    # noise above the threshold: measured SNR = threshold + Exp(1) - 1
-    assert det.snr_db.min() >= 10 * math.log10(-math.log(cfg.false_alarm_rate) - 1) - 1e-9
+    # noise above the threshold: measured SNR = threshold + Exp(1) - 1, so its mean (linear) is
+    # -ln(Pfa) with standard deviation 1 (4.5 standard errors)
+    snr = 10 ** (np.concatenate(snr) / 10)
+    T = -math.log(cfg.false_alarm_rate)
+    assert snr.min() >= T - 1 - 1e-9
+    assert abs(snr.mean() - T) < 4.5 / math.sqrt(total)
+    # the reported RCS is the radar equation inverted at the reported position:
+    # rcs = snr_db - LoopGain_db + 40 log10 R - G_db(az, el)
+    az = np.arcsin(np.concatenate(sin_az))
+    el = np.arcsin(np.concatenate(sin_el))
+    want = (10 * np.log10(snr) - m.loop_gain_db + 40 * np.log10(np.concatenate(ranges))
+            - m.antenna.gain_db(az, el))
+    np.testing.assert_allclose(np.concatenate(rcs), want, atol=1e-9)
 
 
 # --- multipath ghosts -------------------------------------------------------------------------------
@@ -699,3 +719,171 @@ def test_vod_preset_gives_vod_like_points_per_scan_on_urban():
     counts = np.array([len(sim.frame(j).radar) for j in range(0, len(sim), 20)])
     assert 242 <= np.median(counts) <= 352, counts
     assert counts.min() >= 242 / 1.5 and counts.max() <= 352 * 1.5, counts
+
+
+# --- edges and measured power (each pins a behaviour a mutation run found unchecked) -------------------
+def test_range_limits_are_inclusive_and_the_fov_cuts_outside_them():
+    """Returns exactly at range_min_m and range_max_m are kept (the limits are the FoV's closed
+    interval), 1 mm beyond either is dropped; on the x axis the range is x exactly (sqrt(x^2))."""
+    cfg = RadarConfig.preset("ideal", has_fov_limits=True)
+    xs = [cfg.range_min_m - 1e-3, cfg.range_min_m, 50.0, cfg.range_max_m, cfg.range_max_m + 1e-3]
+    det = RadarModel(cfg).detect(make_returns([[x, 0.0, 0.0] for x in xs]), np.random.default_rng(0))
+    np.testing.assert_array_equal(det.xyz[:, 0], xs[1:4])
+    # azimuth and elevation limits: just inside each edge kept, just outside dropped
+    inside = sph(30.0, [cfg.az_fov_deg - 0.01, -cfg.az_fov_deg + 0.01, 0.0, 0.0],
+                 [0.0, 0.0, cfg.el_fov_deg - 0.01, -cfg.el_fov_deg + 0.01])
+    outside = sph(30.0, [cfg.az_fov_deg + 0.01, -cfg.az_fov_deg - 0.01, 0.0, 0.0],
+                  [0.0, 0.0, cfg.el_fov_deg + 0.01, -cfg.el_fov_deg - 0.01])
+    det = RadarModel(cfg).detect(make_returns(np.concatenate([inside, outside])), np.random.default_rng(0))
+    np.testing.assert_array_equal(det.xyz, inside)
+
+
+def test_measured_snr_is_the_power_above_the_noise():
+    """The reported SNR is P - N (the square-law power less the noise it holds). For a Swerling-1
+    cell of expected SNR s in noise N = 1 the power is exponential with mean 1 + s, and given a
+    detection (P > T = -ln Pfa) it is T + Exp(1 + s) (memoryless): E[P - N | hit] = T + s exactly,
+    standard deviation 1 + s. The normalised errors of all hits, summed, are N(0, H): checked
+    within 4.5 sigma; reporting P + N instead shifts each by 2 / (1 + s) (> 10 sigma here)."""
+    cfg = clean(has_noise=False)
+    m = RadarModel(cfg)
+    r = np.geomspace(22, 60, 40)  # expected SNR ~3.3..24: Pd from ~0.02 to ~0.5
+    ret = make_returns(sph(r, 0.0, 0.0), instance=np.arange(40), cos_inc=0.4, az_step=0.35 * DEG,
+                       el_step=0.35 * DEG)
+    s = m.loop_gain * m.ray_rcs(ret) / r ** 4
+    assert s.min() < 4 and s.max() > 20
+    T = -math.log(cfg.false_alarm_rate)
+    rng = np.random.default_rng(12)
+    z = []
+    for _ in range(400):
+        det = m.detect(ret, rng)
+        si = s[det.instance]
+        z.append((10 ** (det.snr_db / 10) - T - si) / (1 + si))
+    z = np.concatenate(z)
+    assert len(z) > 1500
+    assert abs(z.sum()) < 4.5 * math.sqrt(len(z))
+
+
+def test_a_ghost_is_thresholded_against_the_interference_where_it_appears():
+    """A ghost's CFAR trains on the echoes around its own (mirrored) position: clutter put in the
+    training cells of the ghost's beam raises its interference to 1 + (clutter echo) / 2N exactly
+    (N = 8 training cells a side, the clutter on the far side only, as in the CFAR test above)."""
+    cfg = clean(has_noise=False, has_cfar=True, has_ghosts=True, ghost_loss_db=0.0, cfar_training_cells=8,
+                cfar_guard_cells=2)
+    m = RadarModel(cfg)
+    plane = _facade()  # y = 6 m
+    target = np.array([15.0, 2.0, 0.8])
+    mirror = np.array([15.0, 10.0, 0.8])
+    u = mirror / np.linalg.norm(mirror)
+    r_g = np.linalg.norm(mirror)
+    res = cfg.range_res_m
+    g_bin = int(np.floor(r_g / res))
+    r_c = (np.arange(g_bin + 4, g_bin + 11) + 0.5) * res  # bins g + 4 .. g + 10: training cells, far side
+    xyz = np.concatenate([target[None], r_c[:, None] * u])
+    ret = make_returns(xyz, instance=[5] + [STATIC] * 7, object_index=[0] + [1] * 7, cos_inc=[1.0] + [0.15] * 7,
+                       az_step=DEG, el_step=DEG)
+    w = m.loop_gain * m.ray_rcs(ret) / np.linalg.norm(xyz, axis=1) ** 4
+    seen = {}
+    real = m._detect_cells
+
+    def spy(cells, rng):
+        seen["cells"] = cells
+        return real(cells, rng)
+
+    m._detect_cells = spy
+    det = m.detect(ret, np.random.default_rng(0), [plane], None, radar_velocity=np.zeros(3))
+    cells = seen["cells"]
+    ghost = np.flatnonzero(cells.instance == GHOST)
+    at_mirror = ghost[np.linalg.norm(cells.xyz[ghost] - mirror, axis=1) < 1e-9]
+    assert len(at_mirror) == 1  # the target's ghost (the clutter behind the facade has none)
+    assert cells.interference[at_mirror[0]] == pytest.approx(1.0 + w[1:].sum() / 16, rel=1e-9)
+    assert isinstance(det, RadarDetections)
+
+
+def test_cfar_spreads_an_oblique_return_over_its_footprint_interval():
+    """A clutter return on a surface seen obliquely spreads its echo uniformly over its footprint's
+    range interval [R - L/2, R + L/2] (L from footprint_extent). Centred on the far end of a
+    target's training window, half of it lies in the window: the target's interference is
+    1 + (echo / 2) / 2N exactly (N = 8 a side)."""
+    cfg = clean(has_noise=False, has_cfar=True, cfar_training_cells=8, cfar_guard_cells=2)
+    m = RadarModel(cfg)
+    res = cfg.range_res_m
+    u = sph(1.0, 0.3, 0.3)
+    e_el = sph(1.0, 0.3, 90.3)  # the elevation direction at (0.3, 0.3) deg
+    theta = 76 * DEG  # the surface normal 76 deg from the line of sight, tilted in elevation
+    normal = -u * math.cos(theta) + e_el * math.sin(theta)
+    r_end = 111 * res  # the target in bin 100: training bins 103..110 on the far side end at 111 res
+    xyz = np.stack([100.5 * res * u, r_end * u])
+    ret = make_returns(xyz, instance=[5, STATIC], object_index=[0, 1], cos_inc=[0.6, math.cos(theta)],
+                       az_step=DEG, el_step=DEG)
+    ret = replace(ret, normal=np.stack([-u, normal]))
+    seen = m._seen(ret)
+    L = seen.extent[1]
+    assert seen.extent[0] < 1e-12 and 2 * res < L < 15 * res  # spread, but within the window's reach
+    echo = m.loop_gain * seen.echo[1]
+    cells, _ = m.grid.merge(seen, ret.body_xyz, m.loop_gain, None, None, False)
+    target = np.flatnonzero(cells.instance == 5)[0]
+    assert cells.interference[target] == pytest.approx(1.0 + 0.5 * echo / 16, rel=1e-9)
+
+
+def test_cfar_trains_on_the_near_side_too_and_on_fewer_cells_near_the_radar():
+    """The training cells r - G - N .. r - G - 1 count as the far ones do: clutter there gives
+    1 + (its echo) / 2N. A cell in range bin 5 has only bins 0..2 on its near side (none below
+    bin 0): it averages over 3 + N cells."""
+    cfg = clean(has_noise=False, has_cfar=True, cfar_training_cells=8, cfar_guard_cells=2, range_min_m=0.0)
+    m = RadarModel(cfg)
+    res = cfg.range_res_m
+    for t_bin, c_bins, cells_averaged in ((100, np.arange(90, 98), 16), (5, np.arange(0, 3), 11)):
+        xyz = sph(np.concatenate([[t_bin + 0.5], c_bins + 0.5]) * res, 0.3, 0.3)
+        k = len(c_bins)
+        ret = make_returns(xyz, instance=[5] + [STATIC] * k, object_index=[0] + [1] * k,
+                           cos_inc=[0.6] + [0.15] * k, az_step=DEG, el_step=DEG)
+        w = m.loop_gain * m.ray_rcs(ret) / np.linalg.norm(xyz, axis=1) ** 4
+        cells, _ = m.grid.merge(m._seen(ret), ret.body_xyz, m.loop_gain, None, None, False)
+        target = np.flatnonzero(cells.instance == 5)[0]
+        assert cells.interference[target] == pytest.approx(1.0 + w[1:].sum() / cells_averaged, rel=1e-9)
+
+
+def test_ghosts_outside_the_field_of_view_are_dropped():
+    """A ghost is seen in the direction of its image (the specular point lies on the line to it):
+    images within the azimuth FoV (60 deg) are reported, those beyond are not. Facade y = 6 m,
+    reflectors at y = 2 m, so the images lie at y = 10 m, x = 10 / tan(az)."""
+    cfg = RadarConfig.preset("ideal", has_ghosts=True, has_fov_limits=True)
+    plane = ReflectingPlane(point=np.array([0.0, 6.0, 0.0]), normal=np.array([0.0, -1.0, 0.0]),
+                            center=np.array([30.0, 6.0, 3.0]), half_extent=np.array([29.0, 5.0]),
+                            along=np.array([1.0, 0.0, 0.0]))
+    az = np.array([30.0, 50.0, 54.0, 58.0, 62.0, 70.0])
+    x = 10.0 / np.tan(az * DEG)
+    p = np.column_stack([x, np.full(6, 2.0), np.full(6, 0.5)])
+    det = RadarModel(cfg).detect(make_returns(p, cos_inc=1.0), np.random.default_rng(0), [plane], None,
+                                 radar_velocity=np.zeros(3))
+    ghost = det.subset(det.instance == GHOST)
+    want = np.column_stack([x, np.full(6, 10.0), np.full(6, 0.5)])[az < 60]
+    np.testing.assert_allclose(ghost.xyz[np.argsort(ghost.xyz[:, 0])], want[np.argsort(want[:, 0])], atol=1e-9)
+    # a patch that reaches into the FoV by only 0.46 m (x in [0, 4] m; the FoV edge meets y = 6 at
+    # x = 6 / tan 60 = 3.46 m) still reflects: the ghost whose specular point is at x = 3.75 m (58 deg)
+    # (its `along` is given 17 deg off the plane: it is made exactly in-plane, so the patch is x in [0, 4]
+    # and a specular point at x = 4.2 m, 55 deg, lies off it)
+    edge = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([2.0, 6.0, 3.0]),
+                           half_extent=np.array([2.0, 5.0]), along=np.array([1.0, 0.3, 0.0]))
+    p58 = np.array([[10.0 / math.tan(58 * DEG), 2.0, 0.5], [10.0 / math.tan(55 * DEG), 2.0, 0.5]])
+    assert 6.0 / math.tan(55 * DEG) == pytest.approx(4.2, abs=0.01)
+    det = RadarModel(cfg).detect(make_returns(p58, cos_inc=1.0), np.random.default_rng(0), [edge], None,
+                                 radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[p58[0, 0], 10.0, 0.5]], atol=1e-9)
+    # the patch's height counts too: a facade band at z in [2, 4] m reflects the path whose specular
+    # point is at z = 0.6 x 5 = 3 m (lam = s0 / (s0 + sP) = 6 / 10), not the one at 0.6 x 0.5 = 0.3 m
+    band = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([30.0, 6.0, 3.0]),
+                           half_extent=np.array([29.0, 1.0]), along=plane.along)
+    p2 = np.array([[20.0, 2.0, 5.0], [25.0, 2.0, 0.5]])
+    det = RadarModel(cfg).detect(make_returns(p2, cos_inc=1.0), np.random.default_rng(0), [band], None,
+                                 radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[20.0, 10.0, 5.0]], atol=1e-9)
+    # one model, a plane list that grows by a plane: the second scan ghosts across both (the planes are
+    # stacked once per list; a longer list is a new stack). The road z = -0.5 mirrors (30, 2, 5) to z = -6.
+    road = ReflectingPlane(point=np.array([0.0, 0.0, -0.5]), normal=np.array([0.0, 0.0, 1.0]),
+                           center=np.array([30.0, 0.0, -0.5]), half_extent=np.array([29.0, 10.0]),
+                           along=np.array([1.0, 0.0, 0.0]))
+    model, one = RadarModel(cfg), make_returns([[30.0, 2.0, 5.0]], cos_inc=1.0)
+    for planes, n_ghosts in (([band], 1), ([band, road], 2), ([band], 1)):
+        det = model.detect(one, np.random.default_rng(0), planes, None, radar_velocity=np.zeros(3))
+        assert np.sum(det.instance == GHOST) == n_ghosts, planes

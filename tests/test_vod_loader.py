@@ -248,3 +248,76 @@ def test_radsim_json_errors_name_the_problem(tree, change, problem):
         path.write_text(json.dumps(meta))
     with pytest.raises(VodFormatError, match=re.escape(problem)):
         VodDataset(tree, lidar=False)[0]
+
+
+# ------------------------------------------------------------------------------ sizes, truth, stamps
+def test_check_sizes_names_the_first_truncated_cloud(tree):
+    """A radar scan is whole 7 x float32 rows (28 bytes), a lidar scan 4 x float32 (16 bytes):
+    check_sizes names the first file that is not, with its size, before any frame is read."""
+    ds = VodDataset(tree, lidar=False)
+    ds.check_sizes()  # a generated tree is whole
+    path = tree / "radar/training/velodyne/00003.bin"
+    size = path.stat().st_size
+    assert size % 28 == 0 and size > 0
+    path.write_bytes(path.read_bytes()[:-4])  # one float short: 4 bytes
+    later = tree / "radar/training/velodyne/00010.bin"
+    later.write_bytes(later.read_bytes()[:-1])
+    with pytest.raises(VodFormatError, match=re.escape(
+            f"00003.bin: truncated or wrong width: {size - 4} bytes is not a whole number of 7-column "
+            "float32 rows (28 bytes each)")):
+        ds.check_sizes()
+    # lidar scans are checked too, with their own width, when the dataset reads them
+    path.write_bytes(path.read_bytes() + bytes(4))
+    later.write_bytes(later.read_bytes() + bytes(1))
+    lidar = tree / "lidar/training/velodyne"
+    lidar.mkdir()
+    for fid in GEN_IDS:
+        (lidar / f"{fid}.bin").write_bytes(np.zeros((3, 4), "<f4").tobytes())  # 48 bytes: 3 rows
+    VodDataset(tree, lidar=True).check_sizes()
+    (lidar / "00012.bin").write_bytes(bytes(28))  # a radar-width row is not a whole lidar row
+    with pytest.raises(VodFormatError, match=r"00012.bin: truncated or wrong width: 28 bytes .* 4-column"):
+        VodDataset(tree, lidar=True).check_sizes()
+    VodDataset(tree, lidar=False).check_sizes()  # the lidar is not read: not checked
+
+
+def test_truth_flags_radar_stamps_and_repr(tree):
+    """has_truth follows the sidecar files; each frame's radar stamp and delivery time are those
+    radsim.json records for its sequence; negative indices count from the end."""
+    meta = json.loads((tree / "radsim.json").read_text())
+    for s in meta["sequences"]:  # a radar stamp 23 ms before each delivery (distinct numbers per frame)
+        s["radar_timestamps"] = [t - 0.023 for t in s["timestamps"]]
+    (tree / "radsim.json").write_text(json.dumps(meta))
+    (tree / "ground_truth/00004.npz").unlink()
+    ds = VodDataset(tree, lidar=False)
+    assert [ds.has_truth(i) for i in range(len(ds))] == [i != 4 for i in range(12)]
+    assert ds[4].truth is None and ds[5].truth is not None
+    stamps = [t for s in meta["sequences"] for t in s["radar_timestamps"]]
+    times = [t for s in meta["sequences"] for t in s["timestamps"]]
+    assert [ds[i].observation.radar_timestamp for i in range(12)] == stamps
+    assert [ds[i].observation.timestamp for i in range(12)] == times
+    clips = ds.sequences()
+    assert [c.radar_timestamps for c in clips] == [s["radar_timestamps"] for s in meta["sequences"]]
+    assert [len(c) for c in clips] == [6, 6] and list(clips[1]) == list(range(6, 12))
+    assert ds[-12].observation.frame_id == "00000" and ds[-1].observation.frame_id == "00014"
+    with pytest.raises(IndexError, match="frame index -13 out of range for 12 frames"):
+        ds[-13]
+    with pytest.raises(IndexError, match="frame index 12 out of range for 12 frames"):
+        ds[12]
+    assert repr(ds) == f"VodDataset({str(tree)!r}, radar='radar', lidar=False, split=None: 12 frames)"
+    assert repr(VodDataset(tree, radar="radar_3frames", lidar=False, split="test")) == \
+        f"VodDataset({str(tree)!r}, radar='radar_3frames', lidar=False, split='test': 6 frames)"
+
+
+def test_calibrations_must_share_one_camera(tree):
+    """The radar and lidar calib files of a frame hold the same camera P2 (one camera): a radar calib
+    with another P2 is named. Real VoD prints P2 rounded identically in both, so exact equality up
+    to 1e-9 is the test."""
+    path = tree / "radar/training/calib/00002.txt"
+    T, P2 = vf.read_calib(path)
+    ds = VodDataset(tree, lidar=False)
+    np.testing.assert_array_equal(ds.calibration(2).P2, P2)
+    vf.write_calib(path, T, P2 + np.diag([1e-6, 0.0, 0.0, 0.0])[:3])
+    with pytest.raises(VodFormatError, match=r"00002.txt: P2 differs from the lidar calib's P2"):
+        ds[2]
+    vf.write_calib(path, T, P2 + np.diag([1e-10, 0.0, 0.0, 0.0])[:3])  # within the rounding allowance
+    ds[2]
