@@ -2,6 +2,7 @@
 
     python tools/mutation.py --module radsim/sensors/timing.py [--tests tests/test_timing.py]
         [--max-mutants N] [--timeout S] [--json OUT.json] [--nice 10] [--show-killed] [--list] [--no-fork]
+        [--rerun EARLIER.json]
 
 For each module, every *mutant* (one small change of the source: an operator swapped, a constant
 changed, a condition negated, a statement removed ...) is written into a temporary copy of the
@@ -68,6 +69,15 @@ MODULE_TESTS = {
     "accumulate/detection/evaluate.py": ["tests/test_detection_eval.py", "tests/test_detection_devkit.py"],
     "accumulate/detection/iou.py": ["tests/test_detection_iou.py",
                                     "tests/test_detection_devkit.py"],
+    # the data side (issue 17, part 2): the radar model's stages are pinned by its statistics tests
+    **{f"radsim/sensors/radar/{m}.py": ["tests/test_radar_model.py"]
+       for m in ("antenna", "cells", "cfar", "config", "detections", "ghosts", "measurement", "model", "rcs",
+                 "statistics")},
+    # the generator without its two slowest tests (spawned workers, a SIGKILLed subprocess: ~15 s,
+    # they pin the engines and the atomic writes rather than this module)
+    "radsim/datasets/generate.py": ["tests/test_generate.py", "-k", "not a_killed_run and not workers_give"],
+    "radsim/datasets/vod.py": ["tests/test_vod_loader.py"],
+    "radsim/parallel.py": ["tests/test_parallel.py"],
 }
 
 # Reasons shared by several equivalent mutants.
@@ -234,6 +244,59 @@ def equivalent_reason(m: "Mutant") -> str | None:
         if piece in m.source_line and (mutation == change or mutation in change):
             return reason
     return None
+
+# The data side (issue 17, part 2: radar model, generator, loader, worker pool).
+_UNREAD = "the value is never read"
+_SCHEDULE = ("scheduling only: the same frames in the same order (the result does not depend on which "
+             "process makes a frame or when; the speed is measured in benchmarks/)")
+_BINS = ("beam keys stay unique while every bin lies within +-2047 (Doppler bins <= 2 v_max / v_res = 256, "
+         "angle bins <= 1 / resolution: 48 in sin(az), 25 in sin(el)): the clip never acts")
+EQUIVALENT.update({
+    "radsim/sensors/radar/model.py": [
+        ("share = np.minimum(1.0, c.range_res_m / np.maximum(extent, 1e-300))", "1e-300 -> 2e-300",
+         "the guard against dividing by 0: an extent of 0 (a surface facing the radar) gives share 1 either way"),
+        (".reshape(-1, 3)", "1 -> 2", "numpy reads any negative size as 'the rest': reshape(-2, 3) is reshape(-1, 3)"),
+    ],
+    "radsim/sensors/radar/cells.py": [
+        ("return cls(z3, z0, z0, z0, zi, z3, z3, z0, zi, zi, z0, z3 if v_point else None, v_sensor)", "not (v_point)",
+         "the v_point of an empty scan's cells is never read: ghosts() returns None for no cells and the "
+         "detection stage does not read v_point"),
+        ("n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))", "2.0 -> 4.0",
+         "the clamp to n_d - 1 only acts where an aliased v_meas (< v_max) plus v_max rounds up to 2 v_max: "
+         + _EQUALITY),
+        ("start[:1] = True", "True -> False", "np.where(start, pos, 0) is 0 at row 0 whether or not it is marked a start"),
+    ],
+    "radsim/sensors/radar/ghosts.py": [
+        ("src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)", "",
+         "a quick pre-selection with the cell's own range (< the image's): the exact test with the image range "
+         "follows (ok = ... >= min_snr * R2g ** 2): " + _WIDER),
+        ("for g in (np.array([sa, -ca, 0.0]), np.array([sa, ca, 0.0])):", "-ca -> (ca)",
+         "a quick pre-selection of planes: a patch wholly outside the FoV can only give images outside it, which "
+         "the exact FoV test of the images drops: " + _WIDER),
+        ("ok = (S * np.sign(s0) >= dmin)", "(S / np.sign(s0))",
+         "sign(s0) is +-1 (|s0| >= dmin > 0 on the live planes): dividing by it is multiplying by it"),
+    ],
+    "radsim/sensors/radar/cfar.py": [
+        ("_FIELD = 4096", "4096 -> ", _BINS),
+        ("return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)", "_FIELD - 1 -> (_FIELD + 1)", _BINS),
+        ("_SPAN_M = 1.0e4", "1.0e4 -> 20000.0", "any span longer than twice the longest range (200 m) keeps the "
+                                                 "groups apart on the sort axis"),
+        ("r_bin = np.asarray(r_bin, np.int64)", "pass", "every caller passes int64 range bins already"),
+    ],
+    "radsim/parallel.py": [
+        ("return True", "", "the future's result is never read, only whether it is done"),
+        *[("local_until_ready = (os.cpu_count() or 1) > workers", change,
+           "os.cpu_count() is None only where the count is unknown; any fallback >= 0 changes only that case")
+          for change in ("1 -> 0", "1 -> 2")],
+        ("tasks = [list(run) for _, run in itertools.groupby(indices, key=lambda j: j // block)]", "(j / block)",
+         "tasks of one frame instead of a block's run: " + _SCHEDULE),
+        *[("for m in range(k, min(len(tasks), k + 2 * workers)):", change, "how many tasks are in flight: " + _SCHEDULE)
+          for change in ("2 -> 1", "2 -> 3")],
+        ("pool.shutdown(wait=True, cancel_futures=True)", "True -> False",
+         "at most 2 x workers tasks are in flight, which the workers (workers) and the pool's call queue "
+         "(workers + 1) take at once: no task is ever left queued for the shutdown to cancel"),
+    ],
+})
 
 DEFAULT_NICE = 10
 DEFAULT_TIMEOUT_FACTOR = 5.0  # per-mutant limit: this times the unmutated run, at least ...
@@ -572,11 +635,25 @@ def _last_line(text: str) -> str:
     return lines[-1][:200] if lines else ""
 
 
+def _key(m) -> tuple:
+    """Names a mutant across runs of the same source (a dict of a ``--json`` file or a Mutant)."""
+    d = m if isinstance(m, dict) else asdict(m)
+    return d["module"], d["line"], d["col"], d["operator"], d["original"], d["replacement"]
+
+
 def mutate_module(module: str, tests: list[str], max_mutants: int | None, timeout: float | None,
-                  fork: bool = True, log=print) -> dict:
-    """Run every (or ``max_mutants``) mutant of ``module``; returns the summary and the mutants."""
+                  fork: bool = True, log=print, earlier: list[dict] | None = None) -> dict:
+    """Run every (or ``max_mutants``) mutant of ``module``; returns the summary and the mutants.
+
+    ``earlier``: the mutants of an earlier run (its ``--json`` details); those it killed (or that
+    timed out) keep that outcome and only the others run again. Tests are only ever added between
+    the runs, so a killed mutant stays killed; a mutant whose source line changed runs anew."""
     source = (ROOT / module).read_text(encoding="utf-8")
     mutants = spread(find_mutants(module, source), max_mutants)
+    done = {_key(d): d for d in earlier or [] if d["status"] in ("killed", "timeout")}
+    for m in mutants:
+        if _key(m) in done:
+            m.status, m.reason = done[_key(m)]["status"], "earlier run: " + done[_key(m)]["reason"]
     with tempfile.TemporaryDirectory(prefix="radsim_mutation_") as tmp:
         work = copy_project(Path(tmp) / "project")
         target = work / module
@@ -586,11 +663,14 @@ def mutate_module(module: str, tests: list[str], max_mutants: int | None, timeou
             raise SystemExit(f"{module}: the tests {' '.join(tests)} fail without any mutation ({detail}); "
                              "fix them first")
         limit = timeout if timeout is not None else max(MIN_TIMEOUT_S, DEFAULT_TIMEOUT_FACTOR * base_s)
-        log(f"{module}: {len(mutants)} mutants, tests {' '.join(tests)} ({base_s:.1f} s unmutated, "
+        todo = sum(m.status == "pending" for m in mutants)
+        log(f"{module}: {len(mutants)} mutants ({todo} to run), tests {' '.join(tests)} ({base_s:.1f} s unmutated, "
             f"limit {limit:.0f} s per mutant)")
         t_start = time.perf_counter()
         stamp = int(time.time()) + 10
         for i, m in enumerate(mutants):
+            if m.status != "pending":
+                continue  # decided by the earlier run
             mutated = apply_mutant(source, m)
             try:
                 compile(mutated, module, "exec")
@@ -645,6 +725,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write every mutant and its outcome here")
     ap.add_argument("--list", action="store_true", help="only list the mutants")
     ap.add_argument("--show-killed", action="store_true", help="list killed mutants too")
+    ap.add_argument("--rerun", metavar="EARLIER.json",
+                    help="a --json file of an earlier run: keep its killed mutants, run only the others again")
     args = ap.parse_args(argv)
     for module in args.module:
         if not (ROOT / module).is_file():
@@ -660,10 +742,13 @@ def main(argv=None) -> int:
         os.nice(args.nice)
     # a plain `kill` ends the run through SystemExit, so that the temporary copy is removed
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    earlier = {}
+    if args.rerun:
+        earlier = {r["module"]: r["details"] for r in json.loads(Path(args.rerun).read_text())}
     results = []
     for module in args.module:
         results.append(mutate_module(module, args.tests or MODULE_TESTS[module], args.max_mutants, args.timeout,
-                                     fork=not args.no_fork))
+                                     fork=not args.no_fork, earlier=earlier.get(module)))
     print()
     print(report(results, args.show_killed))
     if args.json:
