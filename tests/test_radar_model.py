@@ -887,3 +887,31 @@ def test_ghosts_outside_the_field_of_view_are_dropped():
     for planes, n_ghosts in (([band], 1), ([band, road], 2), ([band], 1)):
         det = model.detect(one, np.random.default_rng(0), planes, None, radar_velocity=np.zeros(3))
         assert np.sum(det.instance == GHOST) == n_ghosts, planes
+
+
+def test_rcs_density_follows_the_material_formula():
+    """density = 10^(d/10) cos^e(theta) + 10^(s/10) exp(-(theta / w)^2 / 2), the lobe cut beyond 6
+    widths (exp(-18): documented as nothing); a material code beyond the named ones is looked up in
+    the table like any other, codes nobody configured (and negative ones) get default_material;
+    class_gain_db multiplies a class's density."""
+    from radsim.sensors.radar.rcs import RcsModel
+
+    mats = default_materials()
+    mats[20] = MaterialRCS(-3.0, 2.0, 6.0, 5.0)  # a code past the named ones
+    cfg = RadarConfig(materials=mats, class_gain_db={"Car": 3.0})
+    rcs = RcsModel(cfg)
+    theta = np.array([0.0, 4.0, 15.0, 29.9, 30.1, 50.0]) * DEG  # 6 widths = 30 deg
+    cos = np.cos(theta)
+    d = rcs.density(np.full(6, 20), cos, None)
+    lobe = np.where(theta <= 30.0 * DEG, 10 ** 0.6 * np.exp(-0.5 * (theta / (5.0 * DEG)) ** 2), 0.0)
+    np.testing.assert_allclose(d, 10 ** -0.3 * cos ** 2 + lobe, rtol=1e-12)
+    assert d[4] == 10 ** -0.3 * cos[4] ** 2 and d[5] == 10 ** -0.3 * cos[5] ** 2  # beyond the cut: diffuse only
+    default = cfg.default_material  # -10 dB, Lambert
+    np.testing.assert_allclose(rcs.density(np.array([19, 21, -1]), cos[:3], None), 0.1 * cos[:3], rtol=1e-12)
+    assert default == MaterialRCS(-10.0, 1.0)
+    veg = rcs.density(np.full(2, Material.VEGETATION), np.array([1.0, 0.1]), np.array(["Car", ""]))
+    np.testing.assert_allclose(veg, [10 ** -0.3 * 10 ** 0.3, 10 ** -0.3], rtol=1e-12)  # exponent 0; Car + 3 dB
+    # the incidence cosine is taken as |cos| within [0, 1]: a normal facing away reads as facing the
+    # radar (the mesh's winding is arbitrary), a rounding excess over 1 as normal incidence
+    np.testing.assert_array_equal(rcs.density(np.full(3, 20), np.array([-cos[2], 1.0 + 1e-12, -1.5]), None),
+                                  rcs.density(np.full(3, 20), np.array([cos[2], 1.0, 1.0]), None))

@@ -321,3 +321,21 @@ def test_calibrations_must_share_one_camera(tree):
         ds[2]
     vf.write_calib(path, T, P2 + np.diag([1e-10, 0.0, 0.0, 0.0])[:3])  # within the rounding allowance
     ds[2]
+
+
+def test_a_root_that_is_no_vod_tree_is_named(tmp_path):
+    """No such folder, a file, and a folder without radar scans (the message lists up to six of the
+    names it holds, hidden ones left out, so a user sees what was found instead)."""
+    with pytest.raises(VodFormatError, match="no such folder"):
+        VodDataset(tmp_path / "absent")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(VodFormatError, match="afile: not a folder"):
+        VodDataset(tmp_path / "afile")
+    root = tmp_path / "other"
+    root.mkdir()
+    with pytest.raises(VodFormatError, match=r"is not a VoD tree \(it holds nothing\)"):
+        VodDataset(root)
+    for name in (".git", "a", "b", "c", "d", "e", "f", "g"):
+        (root / name).mkdir()
+    with pytest.raises(VodFormatError, match=r"is not a VoD tree \(it holds a, b, c, d, e, f\)$"):
+        VodDataset(root)

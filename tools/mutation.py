@@ -73,9 +73,13 @@ MODULE_TESTS = {
     **{f"radsim/sensors/radar/{m}.py": ["tests/test_radar_model.py"]
        for m in ("antenna", "cells", "cfar", "config", "detections", "ghosts", "measurement", "model", "rcs",
                  "statistics")},
-    # the generator without its two slowest tests (spawned workers, a SIGKILLed subprocess: ~15 s,
-    # they pin the engines and the atomic writes rather than this module)
-    "radsim/datasets/generate.py": ["tests/test_generate.py", "-k", "not a_killed_run and not workers_give"],
+    # the generator's tests that pin this module (layout, export -> load, stacks, chunking, resume,
+    # arguments, planning): ~15 s of the file's ~35; the others pin the engines (spawned workers), the
+    # atomic writes (a SIGKILLed subprocess), the CLI and the file formats
+    "radsim/datasets/generate.py": ["tests/test_generate.py", "-k",
+                                    "layout or export_then_load or stacks_made or chunks_give or units_cover or "
+                                    "resume_after or resume_refuses or bad_arguments or split or default_units or "
+                                    "resume_errors"],
     "radsim/datasets/vod.py": ["tests/test_vod_loader.py"],
     "radsim/parallel.py": ["tests/test_parallel.py"],
 }
@@ -265,6 +269,19 @@ EQUIVALENT.update({
          "the clamp to n_d - 1 only acts where an aliased v_meas (< v_max) plus v_max rounds up to 2 v_max: "
          + _EQUALITY),
         ("start[:1] = True", "True -> False", "np.where(start, pos, 0) is 0 at row 0 whether or not it is marked a start"),
+    ],
+    "radsim/sensors/radar/rcs.py": [
+        ("known = (m >= 0) & (m < self._n_mat)", "0 -> (-1)",
+         "code -1 then indexes row -1, which is the last row: the default material, as for any unknown code"),
+        ("lobe = np.flatnonzero((self._spec_t[mi] > 0) & (cos_inc >= self._spec_cos_t[mi]))", "(cos_inc > self._spec_cos_t",
+         "at exactly 6 widths the lobe adds exp(-18) of its peak either way, and " + _EQUALITY),
+    ],
+    "radsim/datasets/vod.py": [
+        ("self._where: list[tuple[int, int]] | None = None", "pass",
+         "sequences() sets it before anything reads it (every reader calls sequences() first)"),
+        ("self._where = [(0, 0)] * len(self)", "0 -> 1",
+         "a placeholder: the clips cover every frame (from radsim.json an uncovered frame is an error, from the "
+         "files the clips partition 0..n), so the loop below overwrites every entry"),
     ],
     "radsim/sensors/radar/ghosts.py": [
         ("src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)", "",
