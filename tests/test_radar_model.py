@@ -208,7 +208,12 @@ def test_antenna_gain_is_3_db_down_one_way_at_half_a_beamwidth():
     # in the direction of points, the same gain
     xyz = sph(np.full(13, 30.0), az / DEG, 1.5)
     np.testing.assert_allclose(ant.gain_at(*xyz.T, np.full(13, 30.0)), ant.gain(az, 1.5 * DEG), rtol=1e-12)
-    assert np.all(AntennaPattern(replace(cfg, has_antenna_pattern=False)).gain(az, az) == 1.0)
+    off = AntennaPattern(replace(cfg, has_antenna_pattern=False))
+    assert np.all(off.gain(az, az) == 1.0)
+    # off: 0 dB and gain 1 everywhere, in the shape of the query (az and el broadcast)
+    assert off.gain_db(az[:, None], az[None, :3]).shape == (13, 3) and np.all(off.gain_db(az, 0.0) == 0.0)
+    assert off.gain(az[:, None], az[None, :3]).shape == (13, 3)
+    assert np.all(off.gain_at(*xyz.T, np.full(13, 30.0)) == 1.0) and off.gain_at(*xyz.T, np.full(13, 30.0)).shape == (13,)
 
 
 def test_a_point_target_is_reported_at_its_rcs():
@@ -554,6 +559,10 @@ def test_false_alarm_counts_follow_configured_rate():
         h = np.histogram(x, bins=10, range=(lo, hi))[0]
         assert h.sum() == total
         assert stats.chisquare(h).pvalue > 1e-5
+    # ... and independently: the four coordinates are uncorrelated (|r| < 4.5 / sqrt(N) for each pair)
+    coords = np.stack([np.concatenate(ranges), np.concatenate(vs), np.concatenate(sin_az), np.concatenate(sin_el)])
+    r = np.corrcoef(coords)[np.triu_indices(4, 1)]
+    assert np.all(np.abs(r) < 4.5 / math.sqrt(total)), r
     # noise above the threshold: measured SNR = threshold + Exp(1) - 1, so its mean (linear) is
     # -ln(Pfa) with standard deviation 1 (4.5 standard errors)
     snr = 10 ** (np.concatenate(snr) / 10)
@@ -915,3 +924,28 @@ def test_rcs_density_follows_the_material_formula():
     # radar (the mesh's winding is arbitrary), a rounding excess over 1 as normal incidence
     np.testing.assert_array_equal(rcs.density(np.full(3, 20), np.array([-cos[2], 1.0 + 1e-12, -1.5]), None),
                                   rcs.density(np.full(3, 20), np.array([cos[2], 1.0, 1.0]), None))
+
+
+def test_square_law_power_of_steady_and_fluctuating_targets():
+    """Square-law power in noise units: Swerling 1 is (1 + s) Exp(1); Swerling 0 is |sqrt(s) + n|^2
+    with unit complex noise n, mean 1 + s, variance 1 + 2 s, crossing -ln Pfa with the Marcum-Q
+    probability swerling0_pd. 200 000 draws: means within 4.5 standard errors, crossing counts
+    within 4.5 binomial sigma. min_snr_for_pd inverts both Pd curves (0 where Pd <= Pfa)."""
+    from radsim.sensors.radar.statistics import min_snr_for_pd, square_law_power, swerling0_pd
+
+    rng = np.random.default_rng(17)
+    n, pfa = 200_000, 1e-4
+    T = -math.log(pfa)
+    for s in (3.0, 15.0):
+        snr = np.full(n, s)
+        for swerling, var, pd in ((1, (1 + s) ** 2, swerling1_pd(s, pfa)), (0, 1 + 2 * s, swerling0_pd(s, pfa))):
+            p = square_law_power(snr, swerling, rng)
+            assert abs(p.mean() - (1 + s)) < 4.5 * math.sqrt(var / n), (s, swerling)
+            assert abs(np.mean(p > T) - pd) < 4.5 * math.sqrt(pd * (1 - pd) / n), (s, swerling)
+            assert p.var() == pytest.approx(var, rel=0.05)  # relative sampling error of a variance ~ 1 %
+    for swerling in (0, 1):
+        s = min_snr_for_pd(0.5, pfa, swerling)
+        pd = swerling0_pd(s, pfa) if swerling == 0 else swerling1_pd(s, pfa)
+        assert pd == pytest.approx(0.5, abs=1e-9)
+        assert required_snr_db(0.5, pfa, swerling) == pytest.approx(10 * math.log10(s), abs=1e-12)
+    assert min_snr_for_pd(pfa, pfa) == 0.0 and min_snr_for_pd(pfa / 2, pfa, 0) == 0.0

@@ -173,6 +173,13 @@ def test_clips_from_frame_gaps_and_pose_jumps_without_radsim_json(tree):
     assert [c.indices for c in VodDataset(tree, lidar=False).sequences()] == [[0, 1, 2], [3, 4, 5], list(range(6, 12))]
     one = VodDataset(tree, lidar=False, pose_jump=1e9)
     assert [c.indices for c in one.sequences()] == [list(range(6)), list(range(6, 12))]
+    # one missing frame number (00011 of 00009..00014) is a jump of 2: a new clip
+    for folder, suffix in (("radar/training/velodyne", ".bin"), ("radar/training/calib", ".txt"),
+                           ("lidar/training/calib", ".txt"), ("lidar/training/pose", ".json")):
+        (tree / folder / f"00011{suffix}").unlink()
+    assert [c.indices for c in one.sequences()] == [list(range(6)), list(range(6, 12))]  # built once, kept
+    assert [c.indices for c in VodDataset(tree, lidar=False, pose_jump=1e9).sequences()] == \
+        [list(range(6)), [6, 7], [8, 9, 10]]
 
 
 def test_missing_files_are_named(tree):
@@ -224,6 +231,12 @@ def test_truth_attached_and_meta_sequences(tree):
     assert (f7.sequence, f7.index) == (8, 1) and f7.timestamp == pytest.approx(0.6)
     assert_truth_equal(t, f0.truth)
     assert ds[1].truth is None and ds[2].truth is not None
+    # a frame's labels alone (their calib read when not given) are the frame's
+    for i in (0, 7):
+        want = ds[i].labels
+        for got in (ds.labels(i), ds.labels(i, ds.calibration(i))):
+            np.testing.assert_array_equal(got.center, want.center)
+            np.testing.assert_array_equal(got.yaw, want.yaw)
 
 
 def _drop_sequence_1(meta):

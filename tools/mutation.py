@@ -279,6 +279,11 @@ EQUIVALENT.update({
     "radsim/datasets/vod.py": [
         ("self._where: list[tuple[int, int]] | None = None", "pass",
          "sequences() sets it before anything reads it (every reader calls sequences() first)"),
+        ("pos = np.array([self._poses(f).T_odom_camera[:3, 3] for f in self.frame_ids])", "3 -> 4",
+         "the fourth row of a pose is (0, 0, 0, 1): its difference between frames adds 0 to the jump"),
+        ("if not np.allclose(P2, P2_r, rtol=0, atol=1e-9):", "1e-9 -> 2e-09", _SLACK),
+        ("i %= len(self)", "pass", "every use of i indexes a Python list, which reads a negative index from the "
+                                   "end all the same (the range check is above)"),
         ("self._where = [(0, 0)] * len(self)", "0 -> 1",
          "a placeholder: the clips cover every frame (from radsim.json an uncovered frame is an error, from the "
          "files the clips partition 0..n), so the loop below overwrites every entry"),
