@@ -352,6 +352,25 @@ def test_cli_rejects_bad_arguments(tmp_path, capsys):
     assert cli_main(["generate", "--out", str(tmp_path / "x"), "--frames", "0", "--no-progress"]) == 2
     assert "frames must be an integer >= 1" in capsys.readouterr().err
     assert cli_main(["generate", "--out", str(tmp_path / "x"), "--option", "bad", "--no-progress"]) == 2
+    assert "--option expects KEY=JSON, got 'bad'" in capsys.readouterr().err
+    assert cli_main(["generate", "--frames", "3"]) == 2  # --out is required: never a default folder
+    assert "the following arguments are required: --out" in capsys.readouterr().err
+    assert cli_main(["generate", "--out", str(tmp_path / "x"), "--address", "auto", "--no-progress"]) == 2
+    assert "--address only applies to --engine ray" in capsys.readouterr().err
+    assert cli_main(["generate", "--out", str(tmp_path / "x"), "--option", "1x=2", "--no-progress"]) == 2
+    assert "--option expects KEY=JSON, got '1x=2'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    # --option values are JSON, or a bare word when they are not; --split takes three fractions
+    assert gen._parse_options(["timing={\"radar_jitter_s\": 0.002}", "raycaster=embree", "lidar_noise=0.5"]) == \
+        {"timing": {"radar_jitter_s": 0.002}, "raycaster": "embree", "lidar_noise": 0.5}
+    out = tmp_path / "y"
+    assert cli_main(["generate", "--out", str(out), "--scenario", "straight", "--sequences", "2", "--frames", "1",
+                     "--gap", "1", "--seed", "4", "--split", "0,1,1", "--no-lidar", "--no-progress"]) == 0
+    meta = json.loads((out / "radsim.json").read_text())
+    assert meta["generator"] == {"scenario": "straight", "sequences": 2, "frames": 1, "seed": 4, "lidar": False,
+                                 "gap": 1, "split": [0.0, 1.0, 1.0], "options": {}}
+    assert [s["split"] for s in meta["sequences"]] == ["train", "val"]
+    assert capsys.readouterr().out.strip().splitlines()[-1] == f"wrote 2 frames in 2 sequences to {out}"
 
 
 def test_split_sequences():
@@ -464,8 +483,9 @@ def test_default_units_balance_the_slots(tmp_path):
 
 def test_resume_errors_and_unit_callbacks(tmp_path):
     """A radsim.json that is not JSON, or not an object, cannot be resumed (named); every unit that
-    was written is reported to on_unit with the frames it wrote, a unit already complete with 0."""
-    out = tmp_path / "ds"
+    was written is reported to on_unit with the frames it wrote, a unit already complete with 0.
+    The folder's missing parents are made."""
+    out = tmp_path / "new" / "deeper" / "ds"
     seen = []
     meta = gen.generate(out, scenario="straight", frames=3, seed=0, chunk=2, lidar=False, progress=False,
                         on_unit=lambda result, where: seen.append((result.start, result.stop, result.written)))

@@ -887,6 +887,15 @@ def test_ghosts_outside_the_field_of_view_are_dropped():
     det = RadarModel(cfg).detect(make_returns(p2, cos_inc=1.0), np.random.default_rng(0), [band], None,
                                  radar_velocity=np.zeros(3))
     np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[20.0, 10.0, 5.0]], atol=1e-9)
+    # a radar without FoV limits sees ghosts all round: a wall 5 m behind it (x = -5, a patch that lies
+    # wholly outside +-60 deg) mirrors a reflector at x = -2 to x = -8
+    behind = ReflectingPlane(point=np.array([-5.0, 0.0, 0.0]), normal=np.array([1.0, 0.0, 0.0]),
+                             center=np.array([-5.0, 0.0, 2.0]), half_extent=np.array([2.0, 5.0]),
+                             along=np.array([0.0, 1.0, 0.0]))
+    det = RadarModel(RadarConfig.preset("ideal", has_ghosts=True)).detect(
+        make_returns([[-2.0, 0.5, 0.5]], cos_inc=1.0), np.random.default_rng(0), [behind], None,
+        radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[-8.0, 0.5, 0.5]], atol=1e-9)
     # one model, a plane list that grows by a plane: the second scan ghosts across both (the planes are
     # stacked once per list; a longer list is a new stack). The road z = -0.5 mirrors (30, 2, 5) to z = -6.
     road = ReflectingPlane(point=np.array([0.0, 0.0, -0.5]), normal=np.array([0.0, 0.0, 1.0]),

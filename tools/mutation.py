@@ -74,12 +74,12 @@ MODULE_TESTS = {
        for m in ("antenna", "cells", "cfar", "config", "detections", "ghosts", "measurement", "model", "rcs",
                  "statistics")},
     # the generator's tests that pin this module (layout, export -> load, stacks, chunking, resume,
-    # arguments, planning): ~15 s of the file's ~35; the others pin the engines (spawned workers), the
-    # atomic writes (a SIGKILLed subprocess), the CLI and the file formats
+    # arguments, planning, its command line): ~20 s of the file's ~35; the others pin the engines
+    # (spawned workers), the atomic writes (a SIGKILLed subprocess) and the file formats
     "radsim/datasets/generate.py": ["tests/test_generate.py", "-k",
                                     "layout or export_then_load or stacks_made or chunks_give or units_cover or "
                                     "resume_after or resume_refuses or bad_arguments or split or default_units or "
-                                    "resume_errors"],
+                                    "resume_errors or refuses_a_folder or cli_rejects or cli_zero or cli_ctrl_c"],
     "radsim/datasets/vod.py": ["tests/test_vod_loader.py"],
     "radsim/parallel.py": ["tests/test_parallel.py"],
 }
