@@ -203,6 +203,9 @@ def test_antenna_gain_is_3_db_down_one_way_at_half_a_beamwidth():
     assert ant.gain(0.0, -7.0 * DEG) == pytest.approx(0.25, rel=1e-12)
     assert ant.gain(20.0 * DEG, 7.0 * DEG) == pytest.approx(0.25 ** 2, rel=1e-12)
     assert ant.gain(0.0, 0.0) == 1.0
+    np.testing.assert_array_equal(ant.gain_db([0.1, 0.2], [0.0, 0.1]), ant.gain_db(np.array([0.1, 0.2]),
+                                                                                     np.array([0.0, 0.1])))
+    np.testing.assert_array_equal(ant.gain([0.1, 0.2], [0.0, 0.1]), ant.gain(np.array([0.1, 0.2]), np.array([0.0, 0.1])))
     az = np.linspace(-60, 60, 13) * DEG
     np.testing.assert_allclose(ant.gain_db(az, 3 * half), 10 * np.log10(ant.gain(az, 3 * half)), atol=1e-9)
     # in the direction of points, the same gain
@@ -871,9 +874,10 @@ def test_ghosts_outside_the_field_of_view_are_dropped():
     # a patch that reaches into the FoV by only 0.46 m (x in [0, 4] m; the FoV edge meets y = 6 at
     # x = 6 / tan 60 = 3.46 m) still reflects: the ghost whose specular point is at x = 3.75 m (58 deg)
     # (its `along` is given 17 deg off the plane: it is made exactly in-plane, so the patch is x in [0, 4]
-    # and a specular point at x = 4.2 m, 55 deg, lies off it)
-    edge = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([2.0, 6.0, 3.0]),
-                           half_extent=np.array([2.0, 5.0]), along=np.array([1.0, 0.3, 0.0]))
+    # and a specular point at x = 4.2 m, 55 deg, lies off it; a low band, z in [0, 0.6], where the
+    # specular points are at z = 0.6 x 0.5 = 0.3)
+    edge = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([2.0, 6.0, 0.3]),
+                           half_extent=np.array([2.0, 0.3]), along=np.array([1.0, 0.3, 0.0]))
     p58 = np.array([[10.0 / math.tan(58 * DEG), 2.0, 0.5], [10.0 / math.tan(55 * DEG), 2.0, 0.5]])
     assert 6.0 / math.tan(55 * DEG) == pytest.approx(4.2, abs=0.01)
     det = RadarModel(cfg).detect(make_returns(p58, cos_inc=1.0), np.random.default_rng(0), [edge], None,
@@ -958,3 +962,7 @@ def test_square_law_power_of_steady_and_fluctuating_targets():
         assert pd == pytest.approx(0.5, abs=1e-9)
         assert required_snr_db(0.5, pfa, swerling) == pytest.approx(10 * math.log10(s), abs=1e-12)
     assert min_snr_for_pd(pfa, pfa) == 0.0 and min_snr_for_pd(pfa / 2, pfa, 0) == 0.0
+    # Swerling 1 (the radar's default) is the default of every helper
+    from radsim.sensors.radar.statistics import detection_probability
+    assert detection_probability(3.0, pfa) == swerling1_pd(3.0, pfa) != detection_probability(3.0, pfa, 0)
+    assert min_snr_for_pd(0.5, pfa) == min_snr_for_pd(0.5, pfa, 1) != min_snr_for_pd(0.5, pfa, 0)

@@ -288,6 +288,15 @@ EQUIVALENT.update({
          "a placeholder: the clips cover every frame (from radsim.json an uncovered frame is an error, from the "
          "files the clips partition 0..n), so the loop below overwrites every entry"),
     ],
+    "radsim/sensors/radar/antenna.py": [
+        ("el = np.arcsin(np.clip(z / np.maximum(r, 1e-12), -1.0, 1.0))", "1.0 -> 2.0",
+         "every caller passes r = |(x, y, z)|, so z / r <= 1 in floating point (sqrt and division are correctly "
+         "rounded and monotone): the upper clip never acts"),
+    ],
+    "radsim/sensors/radar/statistics.py": [
+        ("s = brentq(lambda x: float(swerling0_pd(x, pfa)) - pd, 1e-6, 1e6, xtol=1e-12)", "1e6 -> 2000000.0",
+         "the root lies far inside [1e-6, 1e6] for any pd and pfa a radar uses (SNR 10-20 dB): " + _WIDER),
+    ],
     "radsim/sensors/radar/ghosts.py": [
         ("src = np.flatnonzero(strength >= min_snr * np.maximum(r_cell, 1e-9) ** 4)", "",
          "a quick pre-selection with the cell's own range (< the image's): the exact test with the image range "
