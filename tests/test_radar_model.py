@@ -966,3 +966,23 @@ def test_square_law_power_of_steady_and_fluctuating_targets():
     from radsim.sensors.radar.statistics import detection_probability
     assert detection_probability(3.0, pfa) == swerling1_pd(3.0, pfa) != detection_probability(3.0, pfa, 0)
     assert min_snr_for_pd(0.5, pfa) == min_snr_for_pd(0.5, pfa, 1) != min_snr_for_pd(0.5, pfa, 0)
+    # the loop gain: a reference target 10 dB larger needs 10 dB less gain; twice as far, 12.04 dB more
+    from radsim.sensors.radar.statistics import loop_gain_db
+    base = loop_gain_db(0.9, pfa, 1, 0.0, 100.0)
+    assert base == pytest.approx(required_snr_db(0.9, pfa) + 80.0, abs=1e-12)
+    assert loop_gain_db(0.9, pfa, 1, 10.0, 100.0) == pytest.approx(base - 10.0, abs=1e-12)
+    assert loop_gain_db(0.9, pfa, 1, 0.0, 200.0) == pytest.approx(base + 40 * math.log10(2), abs=1e-12)
+
+
+def test_a_scan_without_false_alarms_concatenates_an_empty_set():
+    """With false alarms on but Pfa n_cells = 1.2e-6 the Poisson draw is 0 (P = 1 - 1.2e-6): the empty
+    set (every field with 0 rows, positions (0, 3)) joins the real detections unchanged."""
+    empty = RadarDetections.empty()
+    assert len(empty) == 0 and empty.xyz.shape == empty.true_xyz.shape == empty.body_xyz.shape == (0, 3)
+    assert empty.instance.dtype == empty.object_index.dtype == empty.n_returns.dtype == np.int64
+    assert all(getattr(empty, k).shape == (0,) for k in ("rcs_dbsm", "v_r", "snr_db", "true_v_r", "instance"))
+    m = RadarModel(clean(has_false_alarms=True, has_detection_loss=False, false_alarm_rate=1e-14))
+    assert m.expected_false_alarms < 2e-6
+    ret = make_returns(sph([10.0, 20.0], [0.0, 5.0], 0.0), instance=[3, 4])
+    det = m.detect(ret, np.random.default_rng(0))
+    assert len(det) == 2 and det.xyz.shape == (2, 3) and sorted(det.instance) == [3, 4]
