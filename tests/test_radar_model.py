@@ -383,6 +383,20 @@ def test_noise_std_per_dimension_follows_sigma_formula():
         lo, hi = stats.chi2.ppf([1e-5, 1 - 1e-5], N) / N
         assert lo < np.mean(v ** 2) < hi, k
         assert abs(np.mean(v)) < 4.5 / math.sqrt(N), k
+    # the four errors are independent draws: every pair uncorrelated (|r| < 4.5 / sqrt(N))
+    r = np.corrcoef(np.stack([np.concatenate(z[k]) for k in "raev"]))[np.triu_indices(4, 1)]
+    assert np.all(np.abs(r) < 4.5 / math.sqrt(N)), r
+    # the measured Doppler folds into [-v_max, v_max) only when aliasing is on: 29.99 m/s plus noise
+    # (sigma = 0.05 v_res = 0.012 m/s at this SNR) crosses +30 in ~20 % of the draws; without aliasing
+    # 40 m/s stays 40 (within 1 m/s: ~80 sigma)
+    for aliasing, v0 in ((True, 29.99), (False, 40.0)):
+        mm = RadarModel(clean(has_detection_loss=False, has_aliasing=aliasing))
+        ret1 = make_returns(sph(np.full(400, 20.0), np.linspace(-20, 20, 400), 0.0), v_r=v0, instance=np.arange(400))
+        v = mm.detect(ret1, np.random.default_rng(8)).v_r
+        if aliasing:
+            assert np.all((v >= -cfg.v_max_mps) & (v < cfg.v_max_mps)) and np.any(v < 0)  # some folded to ~-30
+        else:
+            assert np.all(np.abs(v - 40.0) < 1.0)
 
 
 def test_static_detections_match_sensor_velocity():

@@ -288,6 +288,13 @@ EQUIVALENT.update({
          "a placeholder: the clips cover every frame (from radsim.json an uncovered frame is an error, from the "
          "files the clips partition 0..n), so the loop below overwrites every entry"),
     ],
+    "radsim/sensors/radar/measurement.py": [
+        ("inv = 1.0 / np.sqrt(2.0 * np.maximum(snr_mean, 1e-12))", "1e-12 -> 2e-12",
+         "the guard only acts for an expected SNR under 2e-12 (a cell 117 dB under the noise), whose noise is "
+         "then ~5e5 resolution cells either way"),
+        ("v = v + s_v * noise[:, 3]", "(v - s_v * noise[:, 3])",
+         "n and -n are the same standard normal draw in distribution (other bytes for a seed, the same model)"),
+    ],
     "radsim/sensors/radar/antenna.py": [
         ("el = np.arcsin(np.clip(z / np.maximum(r, 1e-12), -1.0, 1.0))", "1.0 -> 2.0",
          "every caller passes r = |(x, y, z)|, so z / r <= 1 in floating point (sqrt and division are correctly "
