@@ -341,6 +341,7 @@ for _name, _target, _defaults in (
     ("em-so", "accumulate.ego.objects:StaticObjectEgo", {}),
     ("em-kf", "accumulate.ego.kalman:KalmanEgo", {}),
     ("em-oracle", "accumulate.ego.oracle:OracleEgo", {}),
+    ("em-pcac", "accumulate.pcac.methods:PcacEgo", {}),  # learned (torch, imported when built)
 ):
     ESTIMATORS.register(_name, _target, **_defaults)
 
@@ -350,6 +351,7 @@ for _name, _target in (
     ("dyn-vrr", "accumulate.dynamic:RadialVelocityCorrector"),
     ("dyn-vkf", "accumulate.dynamic:DopplerTrackCorrector"),
     ("dyn-oracle", "accumulate.dynamic:OracleCorrector"),
+    ("dyn-pcac", "accumulate.pcac.methods:PcacCorrector"),  # learned (torch, imported when built)
 ):
     CORRECTORS.register(_name, _target)
 
