@@ -369,7 +369,7 @@ def test_cli_rejects_bad_arguments(tmp_path, capsys):
                      "--gap", "1", "--seed", "4", "--split", "0,1,1", "--no-lidar", "--no-progress"]) == 0
     meta = json.loads((out / "radsim.json").read_text())
     assert meta["generator"] == {"scenario": "straight", "sequences": 2, "frames": 1, "seed": 4, "lidar": False,
-                                 "gap": 1, "split": [0.0, 1.0, 1.0], "options": {}}
+                                 "gap": 1, "split": [0.0, 1.0, 1.0], "options": {}, "spec_file": None}
     assert [s["split"] for s in meta["sequences"]] == ["train", "val"]
     assert capsys.readouterr().out.strip().splitlines()[-1] == f"wrote 2 frames in 2 sequences to {out}"
 
@@ -471,15 +471,16 @@ def test_default_units_balance_the_slots(tmp_path):
     """No chunk given: one unit per sequence on one slot; on more slots units of
     max(50, ceil(total / (3 slots))) frames (so about 3 per slot, none under 50)."""
     spec = dict(scenario="urban", sequences=2, frames=300, seed=0, lidar=False, gap=1, split=[1, 0, 0], options={})
-    meta = {"generator": spec, "sequences": [{"sequence": s, "first_frame": 301 * s, "frames": 300} for s in (0, 1)]}
+    meta = {"generator": spec, "spec": {"scenario": {"preset": "urban"}},
+            "sequences": [{"sequence": s, "first_frame": 301 * s, "frames": 300} for s in (0, 1)]}
     sizes = lambda units: [u.stop - u.start for u in units]  # noqa: E731
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=1)) == [300, 300]
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=1)) == [300, 300]
     # 2 slots: ceil(600 / 6) = 100 frames a unit
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=2)) == [100] * 6
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=2)) == [100] * 6
     # 8 slots: ceil(600 / 24) = 25 -> at least 50 frames a unit
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=8)) == [50] * 12
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=8)) == [50] * 12
     # nearly equal chunks: 300 frames in units of about 70 -> 5 units of 60
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], spec, slots=1, chunk=70)) == [60] * 10
+    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=1, chunk=70)) == [60] * 10
 
 
 def test_resume_errors_and_unit_callbacks(tmp_path):
