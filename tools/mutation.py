@@ -268,7 +268,6 @@ EQUIVALENT.update({
         ("n_d = int(math.ceil(2.0 * c.v_max_mps / c.v_res_mps))", "2.0 -> 4.0",
          "the clamp to n_d - 1 only acts where an aliased v_meas (< v_max) plus v_max rounds up to 2 v_max: "
          + _EQUALITY),
-        ("start[:1] = True", "True -> False", "np.where(start, pos, 0) is 0 at row 0 whether or not it is marked a start"),
     ],
     "radsim/sensors/radar/rcs.py": [
         ("known = (m >= 0) & (m < self._n_mat)", "0 -> (-1)",
@@ -311,12 +310,12 @@ EQUIVALENT.update({
         ("for g in (np.array([sa, -ca, 0.0]), np.array([sa, ca, 0.0])):", "-ca -> (ca)",
          "a quick pre-selection of planes: a patch wholly outside the FoV can only give images outside it, which "
          "the exact FoV test of the images drops: " + _WIDER),
-        ("ok = (S * np.sign(s0) >= dmin)", "(S / np.sign(s0))",
+        ("(S * np.sign(s0) >= dmin)", "(S / np.sign(s0))",
          "sign(s0) is +-1 (|s0| >= dmin > 0 on the live planes): dividing by it is multiplying by it"),
     ],
     "radsim/sensors/radar/cfar.py": [
         ("_FIELD = 4096", "4096 -> ", _BINS),
-        ("return np.clip(np.asarray(b, np.int64) + _HALF, 0, _FIELD - 1)", "_FIELD - 1 -> (_FIELD + 1)", _BINS),
+        ("np.asarray(b, np.int64) + _HALF, 0), _FIELD - 1)", "_FIELD - 1 -> (_FIELD + 1)", _BINS),
         ("_SPAN_M = 1.0e4", "1.0e4 -> 20000.0", "any span longer than twice the longest range (200 m) keeps the "
                                                  "groups apart on the sort axis"),
         ("r_bin = np.asarray(r_bin, np.int64)", "pass", "every caller passes int64 range bins already"),
