@@ -1000,3 +1000,45 @@ def test_a_scan_without_false_alarms_concatenates_an_empty_set():
     ret = make_returns(sph([10.0, 20.0], [0.0, 5.0], 0.0), instance=[3, 4])
     det = m.detect(ret, np.random.default_rng(0))
     assert len(det) == 2 and det.xyz.shape == (2, 3) and sorted(det.instance) == [3, 4]
+
+
+@pytest.mark.parametrize("fields, problem", [
+    (dict(az_fov_deg=90.5), r"^az_fov_deg: must be <= 90"),
+    (dict(el_fov_deg=90.0), r"^el_fov_deg: must be < 90"),
+    (dict(range_min_m=-0.1), r"^range_min_m: must be in \[0, range_max_m"),
+    (dict(range_min_m=100.0), r"^range_min_m: must be in \[0, range_max_m"),
+    (dict(max_reports=-1), r"^max_reports: must be >= 0 or None"),
+    (dict(cfar_training_cells=0), r"^cfar_training_cells: must be an integer >= 1"),
+    (dict(cfar_training_cells=2.5), r"^cfar_training_cells: must be an integer >= 1"),
+    (dict(cfar_guard_cells=-1), r"^cfar_guard_cells: must be >= 0"),
+    (dict(near_noise_exponent=-0.5), r"^near_noise_exponent: must be >= 0"),
+    (dict(max_angles_per_rd_cell=0), r"^max_angles_per_rd_cell: must be >= 1 or None"),
+    (dict(swerling=2), r"^swerling: must be 0 or 1"),
+    (dict(pd_ref=1e-8), r"^pd_ref: must be in \(false_alarm_rate, 1\)"),
+    (dict(default_material=3.0), r"^default_material: must be a MaterialRCS"),
+    (dict(materials={-1: MaterialRCS(0.0)}), r"^materials: keys must be material codes >= 0"),
+])
+def test_radar_config_limits(fields, problem):
+    """Each limit the docs state, just past it refused (ConfigError naming the field) and at it
+    accepted: az FoV 90 deg (a half angle), range_min 0, max_reports 0, one training cell, no guard
+    cell, exponent 0, one angle peak."""
+    with pytest.raises(ConfigError, match=problem):
+        RadarConfig(**fields)
+    RadarConfig(az_fov_deg=90.0, range_min_m=0.0, max_reports=0, cfar_training_cells=1, cfar_guard_cells=0,
+                near_noise_exponent=0.0, max_angles_per_rd_cell=1, swerling=0)
+
+
+def test_material_rcs_is_frozen_and_checked():
+    """A material is a value (frozen: one table shared by presets cannot be edited through one of
+    them); its exponent >= 0 (0: a volume scatterer is allowed)."""
+    import dataclasses
+
+    m = MaterialRCS(-3.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.diffuse_db = 0.0
+    with pytest.raises(ConfigError, match=r"^diffuse_exponent: must be >= 0"):
+        MaterialRCS(-3.0, -0.5)
+    # the ideal preset is the model with every phenomenon off
+    ideal = RadarConfig.preset("ideal")
+    flags = {f: getattr(ideal, f) for f in ideal.to_dict() if f.startswith("has_")}
+    assert flags and not any(flags.values()), flags
