@@ -1014,6 +1014,8 @@ def test_a_scan_without_false_alarms_concatenates_an_empty_set():
     (dict(near_noise_exponent=-0.5), r"^near_noise_exponent: must be >= 0"),
     (dict(max_angles_per_rd_cell=0), r"^max_angles_per_rd_cell: must be >= 1 or None"),
     (dict(swerling=2), r"^swerling: must be 0 or 1"),
+    (dict(false_alarm_rate=0.0), r"^false_alarm_rate: must be in \(0, 1\)"),
+    (dict(false_alarm_rate=1.0), r"^false_alarm_rate: must be in \(0, 1\)"),
     (dict(pd_ref=1e-8), r"^pd_ref: must be in \(false_alarm_rate, 1\)"),
     (dict(default_material=3.0), r"^default_material: must be a MaterialRCS"),
     (dict(materials={-1: MaterialRCS(0.0)}), r"^materials: keys must be material codes >= 0"),
