@@ -203,12 +203,20 @@ def test_antenna_gain_is_3_db_down_one_way_at_half_a_beamwidth():
     assert ant.gain(0.0, -7.0 * DEG) == pytest.approx(0.25, rel=1e-12)
     assert ant.gain(20.0 * DEG, 7.0 * DEG) == pytest.approx(0.25 ** 2, rel=1e-12)
     assert ant.gain(0.0, 0.0) == 1.0
+    np.testing.assert_array_equal(ant.gain_db([0.1, 0.2], [0.0, 0.1]), ant.gain_db(np.array([0.1, 0.2]),
+                                                                                     np.array([0.0, 0.1])))
+    np.testing.assert_array_equal(ant.gain([0.1, 0.2], [0.0, 0.1]), ant.gain(np.array([0.1, 0.2]), np.array([0.0, 0.1])))
     az = np.linspace(-60, 60, 13) * DEG
     np.testing.assert_allclose(ant.gain_db(az, 3 * half), 10 * np.log10(ant.gain(az, 3 * half)), atol=1e-9)
     # in the direction of points, the same gain
     xyz = sph(np.full(13, 30.0), az / DEG, 1.5)
     np.testing.assert_allclose(ant.gain_at(*xyz.T, np.full(13, 30.0)), ant.gain(az, 1.5 * DEG), rtol=1e-12)
-    assert np.all(AntennaPattern(replace(cfg, has_antenna_pattern=False)).gain(az, az) == 1.0)
+    off = AntennaPattern(replace(cfg, has_antenna_pattern=False))
+    assert np.all(off.gain(az, az) == 1.0)
+    # off: 0 dB and gain 1 everywhere, in the shape of the query (az and el broadcast)
+    assert off.gain_db(az[:, None], az[None, :3]).shape == (13, 3) and np.all(off.gain_db(az, 0.0) == 0.0)
+    assert off.gain(az[:, None], az[None, :3]).shape == (13, 3)
+    assert np.all(off.gain_at(*xyz.T, np.full(13, 30.0)) == 1.0) and off.gain_at(*xyz.T, np.full(13, 30.0)).shape == (13,)
 
 
 def test_a_point_target_is_reported_at_its_rcs():
@@ -302,6 +310,8 @@ def test_interference_map_sums_spread_power_exactly():
         ov = np.clip(np.minimum(hi[sp], x1[i]) - np.maximum(lo[sp], x0[i]), 0, None)
         want += (power[sp] * ov / (hi[sp] - lo[sp])).sum()
         assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-9)
+    # an empty or reversed window holds nothing
+    assert np.all(imap.window(qb, x0, x0) == 0.0) and np.all(imap.window(qb, x1, x0) == 0.0)
 
 
 def test_cfar_threshold_follows_the_interference_of_the_training_cells():
@@ -373,6 +383,20 @@ def test_noise_std_per_dimension_follows_sigma_formula():
         lo, hi = stats.chi2.ppf([1e-5, 1 - 1e-5], N) / N
         assert lo < np.mean(v ** 2) < hi, k
         assert abs(np.mean(v)) < 4.5 / math.sqrt(N), k
+    # the four errors are independent draws: every pair uncorrelated (|r| < 4.5 / sqrt(N))
+    r = np.corrcoef(np.stack([np.concatenate(z[k]) for k in "raev"]))[np.triu_indices(4, 1)]
+    assert np.all(np.abs(r) < 4.5 / math.sqrt(N)), r
+    # the measured Doppler folds into [-v_max, v_max) only when aliasing is on: 29.99 m/s plus noise
+    # (sigma = 0.05 v_res = 0.012 m/s at this SNR) crosses +30 in ~20 % of the draws; without aliasing
+    # 40 m/s stays 40 (within 1 m/s: ~80 sigma)
+    for aliasing, v0 in ((True, 29.99), (False, 40.0)):
+        mm = RadarModel(clean(has_detection_loss=False, has_aliasing=aliasing))
+        ret1 = make_returns(sph(np.full(400, 20.0), np.linspace(-20, 20, 400), 0.0), v_r=v0, instance=np.arange(400))
+        v = mm.detect(ret1, np.random.default_rng(8)).v_r
+        if aliasing:
+            assert np.all((v >= -cfg.v_max_mps) & (v < cfg.v_max_mps)) and np.any(v < 0)  # some folded to ~-30
+        else:
+            assert np.all(np.abs(v - 40.0) < 1.0)
 
 
 def test_static_detections_match_sensor_velocity():
@@ -526,27 +550,49 @@ def test_false_alarm_counts_follow_configured_rate():
     empty = make_returns(np.zeros((0, 3)))
     rng = np.random.default_rng(4)
     scans = 400
-    counts, ranges, vs = [], [], []
+    counts, ranges, vs, sin_az, sin_el, snr, rcs = [], [], [], [], [], [], []
     for _ in range(scans):
         det = m.detect(empty, rng)
         assert np.all(det.instance == FALSE_ALARM) and np.all(np.isnan(det.true_xyz))
         counts.append(len(det))
         ranges.append(np.linalg.norm(det.xyz, axis=1))
         vs.append(det.v_r)
+        sin_az.append(det.xyz[:, 1] / np.hypot(det.xyz[:, 0], det.xyz[:, 1]))
+        sin_el.append(det.xyz[:, 2] / ranges[-1])
+        snr.append(det.snr_db)
+        rcs.append(det.rcs_dbsm)
     counts = np.array(counts)
     total = counts.sum()
     assert abs(total - scans * lam) < 4.5 * math.sqrt(scans * lam)  # Poisson(scans * lam)
     # Poisson dispersion: sum (k - lam)^2 / lam ~ chi2(scans - 1)
     disp = np.sum((counts - counts.mean()) ** 2) / counts.mean()
     assert stats.chi2.ppf(1e-5, scans - 1) < disp < stats.chi2.ppf(1 - 1e-5, scans - 1)
-    # uniform over the cell grid: uniform in range and in radial velocity
+    # uniform over the cell grid: uniform in range, in radial velocity and in the direction cosines
+    # sin(az), sin(el) over the FoV (the cells are uniform in those)
+    sa, se = math.sin(cfg.az_fov_deg * DEG), math.sin(cfg.el_fov_deg * DEG)
     for x, lo, hi in ((np.concatenate(ranges), cfg.range_min_m, cfg.range_max_m),
-                      (np.concatenate(vs), -cfg.v_max_mps, cfg.v_max_mps)):
+                      (np.concatenate(vs), -cfg.v_max_mps, cfg.v_max_mps),
+                      (np.concatenate(sin_az), -sa, sa), (np.concatenate(sin_el), -se, se)):
         h = np.histogram(x, bins=10, range=(lo, hi))[0]
         assert h.sum() == total
         assert stats.chisquare(h).pvalue > 1e-5
-    # noise above the threshold: measured SNR = threshold + Exp(1) - 1
-    assert det.snr_db.min() >= 10 * math.log10(-math.log(cfg.false_alarm_rate) - 1) - 1e-9
+    # ... and independently: the four coordinates are uncorrelated (|r| < 4.5 / sqrt(N) for each pair)
+    coords = np.stack([np.concatenate(ranges), np.concatenate(vs), np.concatenate(sin_az), np.concatenate(sin_el)])
+    r = np.corrcoef(coords)[np.triu_indices(4, 1)]
+    assert np.all(np.abs(r) < 4.5 / math.sqrt(total)), r
+    # noise above the threshold: measured SNR = threshold + Exp(1) - 1, so its mean (linear) is
+    # -ln(Pfa) with standard deviation 1 (4.5 standard errors)
+    snr = 10 ** (np.concatenate(snr) / 10)
+    T = -math.log(cfg.false_alarm_rate)
+    assert snr.min() >= T - 1 - 1e-9
+    assert abs(snr.mean() - T) < 4.5 / math.sqrt(total)
+    # the reported RCS is the radar equation inverted at the reported position:
+    # rcs = snr_db - LoopGain_db + 40 log10 R - G_db(az, el)
+    az = np.arcsin(np.concatenate(sin_az))
+    el = np.arcsin(np.concatenate(sin_el))
+    want = (10 * np.log10(snr) - m.loop_gain_db + 40 * np.log10(np.concatenate(ranges))
+            - m.antenna.gain_db(az, el))
+    np.testing.assert_allclose(np.concatenate(rcs), want, atol=1e-9)
 
 
 # --- multipath ghosts -------------------------------------------------------------------------------
@@ -699,3 +745,302 @@ def test_vod_preset_gives_vod_like_points_per_scan_on_urban():
     counts = np.array([len(sim.frame(j).radar) for j in range(0, len(sim), 20)])
     assert 242 <= np.median(counts) <= 352, counts
     assert counts.min() >= 242 / 1.5 and counts.max() <= 352 * 1.5, counts
+
+
+# --- edges and measured power (each pins a behaviour a mutation run found unchecked) -------------------
+def test_range_limits_are_inclusive_and_the_fov_cuts_outside_them():
+    """Returns exactly at range_min_m and range_max_m are kept (the limits are the FoV's closed
+    interval), 1 mm beyond either is dropped; on the x axis the range is x exactly (sqrt(x^2))."""
+    cfg = RadarConfig.preset("ideal", has_fov_limits=True)
+    xs = [cfg.range_min_m - 1e-3, cfg.range_min_m, 50.0, cfg.range_max_m, cfg.range_max_m + 1e-3]
+    det = RadarModel(cfg).detect(make_returns([[x, 0.0, 0.0] for x in xs]), np.random.default_rng(0))
+    np.testing.assert_array_equal(det.xyz[:, 0], xs[1:4])
+    # azimuth and elevation limits: just inside each edge kept, just outside dropped
+    inside = sph(30.0, [cfg.az_fov_deg - 0.01, -cfg.az_fov_deg + 0.01, 0.0, 0.0],
+                 [0.0, 0.0, cfg.el_fov_deg - 0.01, -cfg.el_fov_deg + 0.01])
+    outside = sph(30.0, [cfg.az_fov_deg + 0.01, -cfg.az_fov_deg - 0.01, 0.0, 0.0],
+                  [0.0, 0.0, cfg.el_fov_deg + 0.01, -cfg.el_fov_deg - 0.01])
+    det = RadarModel(cfg).detect(make_returns(np.concatenate([inside, outside])), np.random.default_rng(0))
+    np.testing.assert_array_equal(det.xyz, inside)
+
+
+def test_measured_snr_is_the_power_above_the_noise():
+    """The reported SNR is P - N (the square-law power less the noise it holds). For a Swerling-1
+    cell of expected SNR s in noise N = 1 the power is exponential with mean 1 + s, and given a
+    detection (P > T = -ln Pfa) it is T + Exp(1 + s) (memoryless): E[P - N | hit] = T + s exactly,
+    standard deviation 1 + s. The normalised errors of all hits, summed, are N(0, H): checked
+    within 4.5 sigma; reporting P + N instead shifts each by 2 / (1 + s) (> 10 sigma here)."""
+    cfg = clean(has_noise=False)
+    m = RadarModel(cfg)
+    r = np.geomspace(22, 60, 40)  # expected SNR ~3.3..24: Pd from ~0.02 to ~0.5
+    ret = make_returns(sph(r, 0.0, 0.0), instance=np.arange(40), cos_inc=0.4, az_step=0.35 * DEG,
+                       el_step=0.35 * DEG)
+    s = m.loop_gain * m.ray_rcs(ret) / r ** 4
+    assert s.min() < 4 and s.max() > 20
+    T = -math.log(cfg.false_alarm_rate)
+    rng = np.random.default_rng(12)
+    z = []
+    for _ in range(400):
+        det = m.detect(ret, rng)
+        si = s[det.instance]
+        z.append((10 ** (det.snr_db / 10) - T - si) / (1 + si))
+    z = np.concatenate(z)
+    assert len(z) > 1500
+    assert abs(z.sum()) < 4.5 * math.sqrt(len(z))
+
+
+def test_a_ghost_is_thresholded_against_the_interference_where_it_appears():
+    """A ghost's CFAR trains on the echoes around its own (mirrored) position: clutter put in the
+    training cells of the ghost's beam raises its interference to 1 + (clutter echo) / 2N exactly
+    (N = 8 training cells a side, the clutter on the far side only, as in the CFAR test above)."""
+    cfg = clean(has_noise=False, has_cfar=True, has_ghosts=True, ghost_loss_db=0.0, cfar_training_cells=8,
+                cfar_guard_cells=2)
+    m = RadarModel(cfg)
+    plane = _facade()  # y = 6 m
+    target = np.array([15.0, 2.0, 0.8])
+    mirror = np.array([15.0, 10.0, 0.8])
+    u = mirror / np.linalg.norm(mirror)
+    r_g = np.linalg.norm(mirror)
+    res = cfg.range_res_m
+    g_bin = int(np.floor(r_g / res))
+    r_c = (np.arange(g_bin + 4, g_bin + 11) + 0.5) * res  # bins g + 4 .. g + 10: training cells, far side
+    xyz = np.concatenate([target[None], r_c[:, None] * u])
+    ret = make_returns(xyz, instance=[5] + [STATIC] * 7, object_index=[0] + [1] * 7, cos_inc=[1.0] + [0.15] * 7,
+                       az_step=DEG, el_step=DEG)
+    w = m.loop_gain * m.ray_rcs(ret) / np.linalg.norm(xyz, axis=1) ** 4
+    seen = {}
+    real = m._detect_cells
+
+    def spy(cells, rng):
+        seen["cells"] = cells
+        return real(cells, rng)
+
+    m._detect_cells = spy
+    det = m.detect(ret, np.random.default_rng(0), [plane], None, radar_velocity=np.zeros(3))
+    cells = seen["cells"]
+    ghost = np.flatnonzero(cells.instance == GHOST)
+    at_mirror = ghost[np.linalg.norm(cells.xyz[ghost] - mirror, axis=1) < 1e-9]
+    assert len(at_mirror) == 1  # the target's ghost (the clutter behind the facade has none)
+    assert cells.interference[at_mirror[0]] == pytest.approx(1.0 + w[1:].sum() / 16, rel=1e-9)
+    assert isinstance(det, RadarDetections)
+
+
+def test_cfar_spreads_an_oblique_return_over_its_footprint_interval():
+    """A clutter return on a surface seen obliquely spreads its echo uniformly over its footprint's
+    range interval [R - L/2, R + L/2] (L from footprint_extent). Centred on the far end of a
+    target's training window, half of it lies in the window: the target's interference is
+    1 + (echo / 2) / 2N exactly (N = 8 a side)."""
+    cfg = clean(has_noise=False, has_cfar=True, cfar_training_cells=8, cfar_guard_cells=2)
+    m = RadarModel(cfg)
+    res = cfg.range_res_m
+    u = sph(1.0, 0.3, 0.3)
+    e_el = sph(1.0, 0.3, 90.3)  # the elevation direction at (0.3, 0.3) deg
+    theta = 76 * DEG  # the surface normal 76 deg from the line of sight, tilted in elevation
+    normal = -u * math.cos(theta) + e_el * math.sin(theta)
+    r_end = 111 * res  # the target in bin 100: training bins 103..110 on the far side end at 111 res
+    xyz = np.stack([100.5 * res * u, r_end * u])
+    ret = make_returns(xyz, instance=[5, STATIC], object_index=[0, 1], cos_inc=[0.6, math.cos(theta)],
+                       az_step=DEG, el_step=DEG)
+    ret = replace(ret, normal=np.stack([-u, normal]))
+    seen = m._seen(ret)
+    L = seen.extent[1]
+    assert seen.extent[0] < 1e-12 and 2 * res < L < 15 * res  # spread, but within the window's reach
+    echo = m.loop_gain * seen.echo[1]
+    cells, _ = m.grid.merge(seen, ret.body_xyz, m.loop_gain, None, None, False)
+    target = np.flatnonzero(cells.instance == 5)[0]
+    assert cells.interference[target] == pytest.approx(1.0 + 0.5 * echo / 16, rel=1e-9)
+
+
+def test_cfar_trains_on_the_near_side_too_and_on_fewer_cells_near_the_radar():
+    """The training cells r - G - N .. r - G - 1 count as the far ones do: clutter there gives
+    1 + (its echo) / 2N. A cell in range bin 5 has only bins 0..2 on its near side (none below
+    bin 0): it averages over 3 + N cells."""
+    cfg = clean(has_noise=False, has_cfar=True, cfar_training_cells=8, cfar_guard_cells=2, range_min_m=0.0)
+    m = RadarModel(cfg)
+    res = cfg.range_res_m
+    for t_bin, c_bins, cells_averaged in ((100, np.arange(90, 98), 16), (5, np.arange(0, 3), 11)):
+        xyz = sph(np.concatenate([[t_bin + 0.5], c_bins + 0.5]) * res, 0.3, 0.3)
+        k = len(c_bins)
+        ret = make_returns(xyz, instance=[5] + [STATIC] * k, object_index=[0] + [1] * k,
+                           cos_inc=[0.6] + [0.15] * k, az_step=DEG, el_step=DEG)
+        w = m.loop_gain * m.ray_rcs(ret) / np.linalg.norm(xyz, axis=1) ** 4
+        cells, _ = m.grid.merge(m._seen(ret), ret.body_xyz, m.loop_gain, None, None, False)
+        target = np.flatnonzero(cells.instance == 5)[0]
+        assert cells.interference[target] == pytest.approx(1.0 + w[1:].sum() / cells_averaged, rel=1e-9)
+
+
+def test_ghosts_outside_the_field_of_view_are_dropped():
+    """A ghost is seen in the direction of its image (the specular point lies on the line to it):
+    images within the azimuth FoV (60 deg) are reported, those beyond are not. Facade y = 6 m,
+    reflectors at y = 2 m, so the images lie at y = 10 m, x = 10 / tan(az)."""
+    cfg = RadarConfig.preset("ideal", has_ghosts=True, has_fov_limits=True)
+    plane = ReflectingPlane(point=np.array([0.0, 6.0, 0.0]), normal=np.array([0.0, -1.0, 0.0]),
+                            center=np.array([30.0, 6.0, 3.0]), half_extent=np.array([29.0, 5.0]),
+                            along=np.array([1.0, 0.0, 0.0]))
+    az = np.array([30.0, 50.0, 54.0, 58.0, 62.0, 70.0])
+    x = 10.0 / np.tan(az * DEG)
+    p = np.column_stack([x, np.full(6, 2.0), np.full(6, 0.5)])
+    det = RadarModel(cfg).detect(make_returns(p, cos_inc=1.0), np.random.default_rng(0), [plane], None,
+                                 radar_velocity=np.zeros(3))
+    ghost = det.subset(det.instance == GHOST)
+    want = np.column_stack([x, np.full(6, 10.0), np.full(6, 0.5)])[az < 60]
+    np.testing.assert_allclose(ghost.xyz[np.argsort(ghost.xyz[:, 0])], want[np.argsort(want[:, 0])], atol=1e-9)
+    # a patch that reaches into the FoV by only 0.46 m (x in [0, 4] m; the FoV edge meets y = 6 at
+    # x = 6 / tan 60 = 3.46 m) still reflects: the ghost whose specular point is at x = 3.75 m (58 deg)
+    # (its `along` is given 17 deg off the plane: it is made exactly in-plane, so the patch is x in [0, 4]
+    # and a specular point at x = 4.2 m, 55 deg, lies off it; a low band, z in [0, 0.6], where the
+    # specular points are at z = 0.6 x 0.5 = 0.3)
+    edge = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([2.0, 6.0, 0.3]),
+                           half_extent=np.array([2.0, 0.3]), along=np.array([1.0, 0.3, 0.0]))
+    p58 = np.array([[10.0 / math.tan(58 * DEG), 2.0, 0.5], [10.0 / math.tan(55 * DEG), 2.0, 0.5]])
+    assert 6.0 / math.tan(55 * DEG) == pytest.approx(4.2, abs=0.01)
+    det = RadarModel(cfg).detect(make_returns(p58, cos_inc=1.0), np.random.default_rng(0), [edge], None,
+                                 radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[p58[0, 0], 10.0, 0.5]], atol=1e-9)
+    # the patch's height counts too: a facade band at z in [2, 4] m reflects the path whose specular
+    # point is at z = 0.6 x 5 = 3 m (lam = s0 / (s0 + sP) = 6 / 10), not the one at 0.6 x 0.5 = 0.3 m
+    band = ReflectingPlane(point=plane.point, normal=plane.normal, center=np.array([30.0, 6.0, 3.0]),
+                           half_extent=np.array([29.0, 1.0]), along=plane.along)
+    p2 = np.array([[20.0, 2.0, 5.0], [25.0, 2.0, 0.5]])
+    det = RadarModel(cfg).detect(make_returns(p2, cos_inc=1.0), np.random.default_rng(0), [band], None,
+                                 radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[20.0, 10.0, 5.0]], atol=1e-9)
+    # a radar without FoV limits sees ghosts all round: a wall 5 m behind it (x = -5, a patch that lies
+    # wholly outside +-60 deg) mirrors a reflector at x = -2 to x = -8
+    behind = ReflectingPlane(point=np.array([-5.0, 0.0, 0.0]), normal=np.array([1.0, 0.0, 0.0]),
+                             center=np.array([-5.0, 0.0, 2.0]), half_extent=np.array([2.0, 5.0]),
+                             along=np.array([0.0, 1.0, 0.0]))
+    det = RadarModel(RadarConfig.preset("ideal", has_ghosts=True)).detect(
+        make_returns([[-2.0, 0.5, 0.5]], cos_inc=1.0), np.random.default_rng(0), [behind], None,
+        radar_velocity=np.zeros(3))
+    np.testing.assert_allclose(det.subset(det.instance == GHOST).xyz, [[-8.0, 0.5, 0.5]], atol=1e-9)
+    # one model, a plane list that grows by a plane: the second scan ghosts across both (the planes are
+    # stacked once per list; a longer list is a new stack). The road z = -0.5 mirrors (30, 2, 5) to z = -6.
+    road = ReflectingPlane(point=np.array([0.0, 0.0, -0.5]), normal=np.array([0.0, 0.0, 1.0]),
+                           center=np.array([30.0, 0.0, -0.5]), half_extent=np.array([29.0, 10.0]),
+                           along=np.array([1.0, 0.0, 0.0]))
+    model, one = RadarModel(cfg), make_returns([[30.0, 2.0, 5.0]], cos_inc=1.0)
+    for planes, n_ghosts in (([band], 1), ([band, road], 2), ([band], 1)):
+        det = model.detect(one, np.random.default_rng(0), planes, None, radar_velocity=np.zeros(3))
+        assert np.sum(det.instance == GHOST) == n_ghosts, planes
+
+
+def test_rcs_density_follows_the_material_formula():
+    """density = 10^(d/10) cos^e(theta) + 10^(s/10) exp(-(theta / w)^2 / 2), the lobe cut beyond 6
+    widths (exp(-18): documented as nothing); a material code beyond the named ones is looked up in
+    the table like any other, codes nobody configured (and negative ones) get default_material;
+    class_gain_db multiplies a class's density."""
+    from radsim.sensors.radar.rcs import RcsModel
+
+    mats = default_materials()
+    mats[20] = MaterialRCS(-3.0, 2.0, 6.0, 5.0)  # a code past the named ones
+    cfg = RadarConfig(materials=mats, class_gain_db={"Car": 3.0})
+    rcs = RcsModel(cfg)
+    theta = np.array([0.0, 4.0, 15.0, 29.9, 30.1, 50.0]) * DEG  # 6 widths = 30 deg
+    cos = np.cos(theta)
+    d = rcs.density(np.full(6, 20), cos, None)
+    lobe = np.where(theta <= 30.0 * DEG, 10 ** 0.6 * np.exp(-0.5 * (theta / (5.0 * DEG)) ** 2), 0.0)
+    np.testing.assert_allclose(d, 10 ** -0.3 * cos ** 2 + lobe, rtol=1e-12)
+    assert d[4] == 10 ** -0.3 * cos[4] ** 2 and d[5] == 10 ** -0.3 * cos[5] ** 2  # beyond the cut: diffuse only
+    default = cfg.default_material  # -10 dB, Lambert
+    np.testing.assert_allclose(rcs.density(np.array([19, 21, -1]), cos[:3], None), 0.1 * cos[:3], rtol=1e-12)
+    assert default == MaterialRCS(-10.0, 1.0)
+    veg = rcs.density(np.full(2, Material.VEGETATION), np.array([1.0, 0.1]), np.array(["Car", ""]))
+    np.testing.assert_allclose(veg, [10 ** -0.3 * 10 ** 0.3, 10 ** -0.3], rtol=1e-12)  # exponent 0; Car + 3 dB
+    # the incidence cosine is taken as |cos| within [0, 1]: a normal facing away reads as facing the
+    # radar (the mesh's winding is arbitrary), a rounding excess over 1 as normal incidence
+    np.testing.assert_array_equal(rcs.density(np.full(3, 20), np.array([-cos[2], 1.0 + 1e-12, -1.5]), None),
+                                  rcs.density(np.full(3, 20), np.array([cos[2], 1.0, 1.0]), None))
+
+
+def test_square_law_power_of_steady_and_fluctuating_targets():
+    """Square-law power in noise units: Swerling 1 is (1 + s) Exp(1); Swerling 0 is |sqrt(s) + n|^2
+    with unit complex noise n, mean 1 + s, variance 1 + 2 s, crossing -ln Pfa with the Marcum-Q
+    probability swerling0_pd. 200 000 draws: means within 4.5 standard errors, crossing counts
+    within 4.5 binomial sigma. min_snr_for_pd inverts both Pd curves (0 where Pd <= Pfa)."""
+    from radsim.sensors.radar.statistics import min_snr_for_pd, square_law_power, swerling0_pd
+
+    rng = np.random.default_rng(17)
+    n, pfa = 200_000, 1e-4
+    T = -math.log(pfa)
+    for s in (3.0, 15.0):
+        snr = np.full(n, s)
+        for swerling, var, pd in ((1, (1 + s) ** 2, swerling1_pd(s, pfa)), (0, 1 + 2 * s, swerling0_pd(s, pfa))):
+            p = square_law_power(snr, swerling, rng)
+            assert abs(p.mean() - (1 + s)) < 4.5 * math.sqrt(var / n), (s, swerling)
+            assert abs(np.mean(p > T) - pd) < 4.5 * math.sqrt(pd * (1 - pd) / n), (s, swerling)
+            assert p.var() == pytest.approx(var, rel=0.05)  # relative sampling error of a variance ~ 1 %
+    for swerling in (0, 1):
+        s = min_snr_for_pd(0.5, pfa, swerling)
+        pd = swerling0_pd(s, pfa) if swerling == 0 else swerling1_pd(s, pfa)
+        assert pd == pytest.approx(0.5, abs=1e-9)
+        assert required_snr_db(0.5, pfa, swerling) == pytest.approx(10 * math.log10(s), abs=1e-12)
+    assert min_snr_for_pd(pfa, pfa) == 0.0 and min_snr_for_pd(pfa / 2, pfa, 0) == 0.0
+    # Swerling 1 (the radar's default) is the default of every helper
+    from radsim.sensors.radar.statistics import detection_probability
+    assert detection_probability(3.0, pfa) == swerling1_pd(3.0, pfa) != detection_probability(3.0, pfa, 0)
+    assert min_snr_for_pd(0.5, pfa) == min_snr_for_pd(0.5, pfa, 1) != min_snr_for_pd(0.5, pfa, 0)
+    # the loop gain: a reference target 10 dB larger needs 10 dB less gain; twice as far, 12.04 dB more
+    from radsim.sensors.radar.statistics import loop_gain_db
+    base = loop_gain_db(0.9, pfa, 1, 0.0, 100.0)
+    assert base == pytest.approx(required_snr_db(0.9, pfa) + 80.0, abs=1e-12)
+    assert loop_gain_db(0.9, pfa, 1, 10.0, 100.0) == pytest.approx(base - 10.0, abs=1e-12)
+    assert loop_gain_db(0.9, pfa, 1, 0.0, 200.0) == pytest.approx(base + 40 * math.log10(2), abs=1e-12)
+
+
+def test_a_scan_without_false_alarms_concatenates_an_empty_set():
+    """With false alarms on but Pfa n_cells = 1.2e-6 the Poisson draw is 0 (P = 1 - 1.2e-6): the empty
+    set (every field with 0 rows, positions (0, 3)) joins the real detections unchanged."""
+    empty = RadarDetections.empty()
+    assert len(empty) == 0 and empty.xyz.shape == empty.true_xyz.shape == empty.body_xyz.shape == (0, 3)
+    assert empty.instance.dtype == empty.object_index.dtype == empty.n_returns.dtype == np.int64
+    assert all(getattr(empty, k).shape == (0,) for k in ("rcs_dbsm", "v_r", "snr_db", "true_v_r", "instance"))
+    m = RadarModel(clean(has_false_alarms=True, has_detection_loss=False, false_alarm_rate=1e-14))
+    assert m.expected_false_alarms < 2e-6
+    ret = make_returns(sph([10.0, 20.0], [0.0, 5.0], 0.0), instance=[3, 4])
+    det = m.detect(ret, np.random.default_rng(0))
+    assert len(det) == 2 and det.xyz.shape == (2, 3) and sorted(det.instance) == [3, 4]
+
+
+@pytest.mark.parametrize("fields, problem", [
+    (dict(az_fov_deg=90.5), r"^az_fov_deg: must be <= 90"),
+    (dict(el_fov_deg=90.0), r"^el_fov_deg: must be < 90"),
+    (dict(range_min_m=-0.1), r"^range_min_m: must be in \[0, range_max_m"),
+    (dict(range_min_m=100.0), r"^range_min_m: must be in \[0, range_max_m"),
+    (dict(max_reports=-1), r"^max_reports: must be >= 0 or None"),
+    (dict(cfar_training_cells=0), r"^cfar_training_cells: must be an integer >= 1"),
+    (dict(cfar_training_cells=2.5), r"^cfar_training_cells: must be an integer >= 1"),
+    (dict(cfar_guard_cells=-1), r"^cfar_guard_cells: must be >= 0"),
+    (dict(near_noise_exponent=-0.5), r"^near_noise_exponent: must be >= 0"),
+    (dict(max_angles_per_rd_cell=0), r"^max_angles_per_rd_cell: must be >= 1 or None"),
+    (dict(swerling=2), r"^swerling: must be 0 or 1"),
+    (dict(false_alarm_rate=0.0), r"^false_alarm_rate: must be in \(0, 1\)"),
+    (dict(false_alarm_rate=1.0), r"^false_alarm_rate: must be in \(0, 1\)"),
+    (dict(pd_ref=1e-8), r"^pd_ref: must be in \(false_alarm_rate, 1\)"),
+    (dict(default_material=3.0), r"^default_material: must be a MaterialRCS"),
+    (dict(materials={-1: MaterialRCS(0.0)}), r"^materials: keys must be material codes >= 0"),
+])
+def test_radar_config_limits(fields, problem):
+    """Each limit the docs state, just past it refused (ConfigError naming the field) and at it
+    accepted: az FoV 90 deg (a half angle), range_min 0, max_reports 0, one training cell, no guard
+    cell, exponent 0, one angle peak."""
+    with pytest.raises(ConfigError, match=problem):
+        RadarConfig(**fields)
+    RadarConfig(az_fov_deg=90.0, range_min_m=0.0, max_reports=0, cfar_training_cells=1, cfar_guard_cells=0,
+                near_noise_exponent=0.0, max_angles_per_rd_cell=1, swerling=0)
+
+
+def test_material_rcs_is_frozen_and_checked():
+    """A material is a value (frozen: one table shared by presets cannot be edited through one of
+    them); its exponent >= 0 (0: a volume scatterer is allowed)."""
+    import dataclasses
+
+    m = MaterialRCS(-3.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.diffuse_db = 0.0
+    with pytest.raises(ConfigError, match=r"^diffuse_exponent: must be >= 0"):
+        MaterialRCS(-3.0, -0.5)
+    # the ideal preset is the model with every phenomenon off
+    ideal = RadarConfig.preset("ideal")
+    flags = {f: getattr(ideal, f) for f in ideal.to_dict() if f.startswith("has_")}
+    assert flags and not any(flags.values()), flags
