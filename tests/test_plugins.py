@@ -314,9 +314,24 @@ def test_lidar_methods_left_out_of_all_on_radar_only_data(straight, tmp_path, ca
         "radsim score-accumulation: em-g-lidar needs lidar and these frames have none (add --lidar to simulate it)"]
 
 
-def test_truth_readers_refused_on_real_data(vod_example, tmp_path, capsys):
+@pytest.fixture(scope="module")
+def truthless_tree(tmp_path_factory):
+    """A generated VoD-layout tree without its ``ground_truth/`` sidecars: to the loader it is real data
+    (observations only), so these checks need no real VoD frames."""
+    import shutil
+
+    from radsim.datasets.generate import generate
+
+    root = tmp_path_factory.mktemp("truthless") / "tree"
+    generate(root, scenario="straight", sequences=1, frames=4, seed=0, lidar=True, progress=False)
+    shutil.rmtree(root / "ground_truth")
+    return root
+
+
+def test_truth_readers_refused_on_real_data(truthless_tree, tmp_path, capsys):
     from radsim.datasets.vod import VodDataset
 
+    vod_example = truthless_tree
     frames = [VodDataset(vod_example)[i] for i in range(3)]
     chosen, notes = select_estimators(frames, "all")
     assert "em-oracle" not in [getattr(m, "name", m) for m in chosen]
@@ -384,12 +399,13 @@ def test_public_api():
             "EgoEstimate", "Accumulator", "accumulate_sequence", "score_ego", "score_accumulation"} <= set(accumulate.__all__)
 
 
-def test_accumulate_command_takes_module_class_methods(vod_example, tmp_path):
+def test_accumulate_command_takes_module_class_methods(truthless_tree, tmp_path):
     import json
 
+    vod_example = truthless_tree
     out = tmp_path / "acc"
     assert main(["accumulate", "--data", str(vod_example), "--ego", f"{HERE}:SpeedEgo?speed=4",
                  "--dyn", f"{HERE}:ShiftAll?offset=0.5", "--scans", "3", "--out", str(out)]) == 0
     manifest = json.loads((out / "radar_3frames" / "accumulation.json").read_text())
     assert (manifest["ego"], manifest["dyn"]) == (f"{HERE}:SpeedEgo?speed=4", "dyn-offset?offset=0.5")
-    assert len(manifest["frames"]) == 3
+    assert len(manifest["frames"]) == 4
