@@ -515,9 +515,10 @@ def generate(out, scenario: str | None = None, sequences: int = 1, frames: int =
     runner = make_engine(engine, workers=int(workers), address=address) if own else engine
     try:
         runner.start()  # workers start (import radsim, ~0.5 s) meanwhile
-        # the first pass: here for the local engine (it overlaps the workers' start), in tasks on Ray
-        # (a cluster describes thousands of sequences in parallel)
-        meta, specs = build_meta(head, runner if runner.name == "ray" else None)
+        # the first pass, on the engine's workers when it has several (a cluster describes thousands of
+        # sequences in parallel; locally this process describes while the others import radsim, then
+        # they share the rest), else here
+        meta, specs = build_meta(head, runner if runner.slots > 1 else None)
         out.mkdir(parents=True, exist_ok=True)
         _write_or_check_meta(out, meta)
         _remove_stale_temp_files(out)
