@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from .datasets import vod_files as vf
+from .outputs import claim_report, record_report
 
 STATIC_SPEED_MPS = 0.3  # |v_r_compensated| below this counts as static (VoD: ~80 % of points)
 
@@ -331,6 +332,9 @@ class FidelityReport:
     markdown: str
 
 
+FIDELITY_FILES = ("fidelity.csv", "fidelity.png", "fidelity.md")  # what a report writes into OUT
+
+
 def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int = 3, frames: int = 10,
              radar="vod", progress: bool = True, title: str = "Radar fidelity", specs=()) -> FidelityReport:
     """Compare the radar scans of the VoD tree ``real_dir`` with simulated ones (the presets
@@ -346,6 +350,8 @@ def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int
         raise ValueError(f"--scenario: unknown preset {unknown[0]!r}; choose from {', '.join(PRESETS)}")
     for path in specs:
         Spec.load(path)  # every problem named before any work
+    if out is not None:
+        claim_report(out, FIDELITY_FILES)
     scenarios = tuple(scenarios) + tuple(str(p) for p in specs)
     if radar is not None:
         RadarConfig.coerce(radar, "--radar")
@@ -362,6 +368,7 @@ def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int
         "\n![fidelity](fidelity.png)\n"
     if out is not None:
         out = Path(out)
+        record_report(out, FIDELITY_FILES)
         write_csv(rows, out / "fidelity.csv")
         plot(real, synthetic, rows, out / "fidelity.png")
         vf.atomic_write(out / "fidelity.md", md)

@@ -4,6 +4,8 @@
 
     check_separate(out, data, "--out", "--data")   # out is not data, not inside it, data not inside it
     refuse_dataset(out, "--out")                    # a report never goes into a dataset's folder
+    claim_report(out, ["scores.csv", "scores.md"])   # ... nor over files radsim did not write there
+    record_report(out, ["scores.csv", "scores.md"])  # (once computed) theirs to replace on a rerun
     with staged(PRED) as tmp:                       # build in PRED/../.PRED.partial ...
         write files under tmp                       # ... and swap it in when the block succeeds
     swap_in(new, final)                             # replace ``final`` (already checked to be ours)
@@ -21,6 +23,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import OutputError
+
+#: the names of the report files radsim wrote into a folder, one a line (so a rerun may replace them)
+REPORT_RECORD = ".radsim-report"
 
 #: entries that make a folder a dataset (VoD layout or radsim generate): reports never go there
 DATASET_MARKERS = ("radar", "lidar", "radsim.json", "ground_truth")
@@ -52,6 +57,35 @@ def refuse_dataset(out, option: str = "--out") -> None:
     if found:
         raise OutputError(f"{option} {out} holds a dataset ({found[0]}/...): results go into a folder of "
                           "their own, never into a data tree")
+
+
+def _recorded(out: Path) -> set[str]:
+    record = out / REPORT_RECORD
+    return set(record.read_text().split("\n")) - {""} if record.is_file() else set()
+
+
+def claim_report(out, names, option: str = "--out") -> None:
+    """Before anything is computed: may ``out`` take the report files ``names``? It is no dataset
+    (:func:`refuse_dataset`), and a file there of one of these names must be one radsim wrote (its
+    name is in the folder's :data:`REPORT_RECORD`): a report replaces its own earlier files, never a
+    researcher's. Writes nothing; :func:`record_report` does, once the report is computed."""
+    out = Path(out)
+    refuse_dataset(out, option)
+    ours = _recorded(out)
+    for name in names:
+        if (out / name).exists() and name not in ours:
+            raise OutputError(f"{option} {out} holds {name}, which radsim did not write: a report replaces only "
+                              "its own files; choose another folder or move that file")
+
+
+def record_report(out, names) -> None:
+    """Record ``names`` as radsim's in ``out`` (created if needed), just before they are written, so
+    that a run stopped while writing can still be rerun into the same folder."""
+    from .datasets.vod_files import atomic_write
+
+    out = Path(out)
+    ours = _recorded(out) | set(names)
+    atomic_write(out / REPORT_RECORD, "".join(f"{n}\n" for n in sorted(ours)))
 
 
 def _make_parents(folder: Path) -> list[Path]:
@@ -105,4 +139,4 @@ def staged(final, keep_on_error: bool = False):
     swap_in(tmp, final)
 
 
-__all__ = ["DATASET_MARKERS", "check_separate", "entries", "refuse_dataset", "staged", "swap_in"]
+__all__ = ["DATASET_MARKERS", "REPORT_RECORD", "check_separate", "claim_report", "record_report", "entries", "refuse_dataset", "staged", "swap_in"]

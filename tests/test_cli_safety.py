@@ -226,3 +226,40 @@ def test_a_tree_with_lidar_feeds_the_lidar_methods_and_all_says_what_it_left_out
         f"radsim score-ego: left out em-g-lidar, em-mg-lidar: they need lidar and the frames have none "
         f"({t.nolidar}/lidar/training/velodyne is missing)"]
     assert captured.out.strip().splitlines()[-1].startswith(f"wrote {tmp_path / 'e' / 'ego_results.csv'}")
+
+
+# ------------------------------------------------------------------------------- report folders
+@pytest.mark.parametrize("command, theirs", [
+    (["score-ego", "--methods", "em-p", "--no-scd"], "ego_results.csv"),
+    (["score-accumulation", "--ego", "em-p", "--dyn", "none", "--scans", "2"], "accumulation_results.md"),
+])
+def test_a_report_replaces_its_own_files_never_a_researchers(t, tmp_path, capsys, command, theirs):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / theirs).write_text("my own results\n")
+    argv = [command[0], "--data", str(t.tree), *command[1:], "--out", str(out), "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"holds {theirs}, which radsim did not write" in err[0], err
+    assert sorted(p.name for p in out.iterdir()) == [theirs] and (out / theirs).read_text() == "my own results\n"
+
+    (out / theirs).unlink()
+    assert main(argv) == 0  # radsim's own report ...
+    first = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert theirs in first and ".radsim-report" in first
+    assert main(argv) == 0  # ... is replaced by a rerun, to the same bytes (ms columns aside)
+    assert sorted(p.name for p in out.iterdir()) == sorted(first)
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("command, theirs", [(["demo", "--frames", "10"], "report.md"),
+                                             (["fidelity", "--seeds", "1", "--frames", "1"], "fidelity.md")])
+def test_demo_and_fidelity_refuse_a_researchers_file_before_any_work(t, tmp_path, capsys, command, theirs):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / theirs).write_text("mine\n")
+    real = ["--real", str(t.tree)] if command[0] == "fidelity" else []
+    assert main([*command, *real, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"holds {theirs}, which radsim did not write" in err[0], err
+    assert sorted(p.name for p in out.iterdir()) == [theirs] and (out / theirs).read_text() == "mine\n"

@@ -296,7 +296,7 @@ SPEC_CLI_CASES = [
     ("demo --spec {bad} --out {tmp}/d", "radsim demo: {bad}: radar.az_fov_deg: must be > 0, got -3"),
     ("demo --spec {tmp}/nope.json --out {tmp}/d", "radsim demo: --spec {tmp}/nope.json: no such file"),
     ("fidelity --real {tmp} --spec {bad} --out {tmp}/f", "radsim fidelity: {bad}: radar.az_fov_deg: must be > 0"),
-    ("spec check {tmp}/nope.toml", "radsim spec: spec check {tmp}/nope.toml: no such file"),
+    ("spec check {tmp}/nope.toml", "radsim spec: spec file {tmp}/nope.toml: no such file"),
     ("spec show urban straight", "radsim spec: spec show takes one preset or file"),
     ("spec check {bad} --resolved", "radsim spec: --resolved applies to spec show only"),
     ("generate --out {tmp}/g --spec {bad}", "radsim generate: {bad}: radar.az_fov_deg: must be > 0, got -3"),

@@ -28,7 +28,7 @@ from radsim.cli import at_least, note, progress, report_to
 from radsim.datasets.vod_files import atomic_write
 from radsim.errors import OptionError
 from radsim.geometry import inv_T
-from radsim.outputs import refuse_dataset
+from radsim.outputs import claim_report, record_report
 
 from ..accumulator import Accumulator
 from ..ego.oracle import exact_motion
@@ -90,7 +90,9 @@ def run(args) -> int:
     if args.frames < args.scans:
         raise OptionError(f"--frames {args.frames} is fewer than --scans {args.scans}: an accumulation of "
                           f"{args.scans} scans needs at least {args.scans} frames")
-    refuse_dataset(out)
+    bev_name = f"bev_{args.scans}scans.png"
+    names = ["ego_results.csv", "accumulation_results.csv", "translation.png", bev_name, "report.md"]
+    claim_report(out, names)
     simulated = Source(data=None, lidar=True, truth=True, why_no_lidar="")
     egos, notes = choose_estimators(args.ego, simulated)
     dyns, dyn_notes = choose_correctors(args.dyn, simulated)
@@ -117,7 +119,6 @@ def run(args) -> int:
     rows.sort(key=lambda r: (r["ego"], r["dyn"]))
 
     ref = _busiest_frame(frames, args.scans)
-    bev_name = f"bev_{args.scans}scans.png"
     files = {
         "ego_results.csv": csv_text(ego_rows, SUMMARY_COLUMNS),
         "accumulation_results.csv": csv_text(rows, COLUMNS),
@@ -127,6 +128,7 @@ def run(args) -> int:
     elapsed = time.perf_counter() - t_start
     summary = Summary.of(ego_rows, rows, truth_readers)
     files["report.md"] = _report(sim, frames, ego_rows, rows, args, ref, elapsed, summary, bev_name)
+    record_report(out, files)
     for name, data in files.items():  # everything computed: now the files, each atomically
         atomic_write(out / name, data)
     print(summary.text(args, len(frames), elapsed))

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from radsim.cli import at_least, note, progress, report_to
 from radsim.errors import OptionError
-from radsim.outputs import check_separate, refuse_dataset
+from radsim.outputs import check_separate, claim_report, record_report
 
 from ..evaluation.accumulation import score_accumulation
 from ..registry import CORRECTORS
@@ -38,12 +38,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="output folder for the tables")
 
 
+ACCUMULATION_FILES = ("accumulation_results.csv", "accumulation_results.md")  # what write_accumulation_results writes
+
+
 def run(args) -> int:
     source = resolve_source(args)
     if not source.truth:
         raise OptionError(f"--data {args.data} has no exact truth (no ground_truth/NNNNN.npz: real data); "
                           "accumulation is scored against it: use a radsim generate tree or --scenario")
-    refuse_dataset(args.out)
+    claim_report(args.out, ACCUMULATION_FILES)
     if source.data is not None:
         check_separate(args.out, source.data)
     egos, notes = choose_estimators(args.ego, source)
@@ -55,6 +58,7 @@ def run(args) -> int:
     with progress(desc="score", unit="row", quiet=args.quiet) as bar:
         rows = score_accumulation(seqs, egos, dyns, args.scans, progress=report_to(bar))
     title = f"Accumulation scores: {source.describe(args)}, {len(frames)} frames in {len(seqs)} sequences"
+    record_report(args.out, ACCUMULATION_FILES)
     print(write_accumulation_results(args.out, rows, title))
     out = Path(args.out)
     print(f"wrote {out / 'accumulation_results.csv'} and {out / 'accumulation_results.md'}")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from radsim.cli import note, progress, report_to
 from radsim.errors import OptionError
-from radsim.outputs import check_separate, refuse_dataset
+from radsim.outputs import check_separate, claim_report, record_report
 
 from ..evaluation.ego import score_methods
 from ..registry import ESTIMATORS
@@ -36,9 +36,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="output folder for the tables")
 
 
+EGO_FILES = ("ego_results.csv", "ego_frames.csv", "ego_results.md")  # what write_ego_results writes
+
+
 def run(args) -> int:
     source = resolve_source(args, lidar_default=True)
-    refuse_dataset(args.out)
+    claim_report(args.out, EGO_FILES)
     if source.data is not None:
         check_separate(args.out, source.data)
     methods, notes = choose_estimators(args.methods, source)
@@ -51,6 +54,7 @@ def run(args) -> int:
     with progress(desc="score", unit="frame", quiet=args.quiet) as bar:
         summary, per_frame, _ = score_methods(frames, methods, chamfer=scd, progress=report_to(bar))
     title = f"Ego-motion scores: {source.describe(args)}, {len(frames)} frames"
+    record_report(args.out, EGO_FILES)
     print(write_ego_results(args.out, summary, per_frame, title))
     out = Path(args.out)
     print(f"wrote {out / 'ego_results.csv'}, {out / 'ego_frames.csv'} and {out / 'ego_results.md'}")

@@ -115,7 +115,7 @@ def run(args) -> int:
         raise OptionError("--resolved applies to spec show only")
     bad = 0
     for name in args.names:
-        path = existing_file(name, "spec check")
+        path = existing_file(name, "spec file")
         found = problems(path)
         for p in found:
             print(f"{path}: {p}")
