@@ -86,26 +86,34 @@ def write_csv(path: Path, rows, columns) -> None:
     atomic_write(path, csv_text(rows, columns))
 
 
+#: the files write_ego_results and write_accumulation_results write (a report folder claims them first)
+EGO_FILES = ("ego_results.csv", "ego_frames.csv", "ego_results.md")
+ACCUMULATION_FILES = ("accumulation_results.csv", "accumulation_results.md")
+
+
 def write_ego_results(out, summary, per_frame, title: str = "Ego-motion scores") -> str:
-    """``out/ego_results.csv``, ``out/ego_frames.csv`` and ``out/ego_results.md``; returns the markdown table."""
+    """The :data:`EGO_FILES` in ``out`` (summary CSV, per-frame CSV, markdown); returns the markdown table."""
     out = Path(out)
-    write_csv(out / "ego_results.csv", summary, SUMMARY_COLUMNS)
-    write_csv(out / "ego_frames.csv", per_frame, FRAME_COLUMNS)
+    results_csv, frames_csv, results_md = EGO_FILES
+    write_csv(out / results_csv, summary, SUMMARY_COLUMNS)
+    write_csv(out / frames_csv, per_frame, FRAME_COLUMNS)
     table = markdown_table(summary, SUMMARY_COLUMNS)
-    atomic_write(out / "ego_results.md", f"# {title}\n\n{table}\n")
+    atomic_write(out / results_md, f"# {title}\n\n{table}\n")
     return table
 
 
 def write_accumulation_results(out, rows, title: str = "Accumulation scores") -> str:
-    """``out/accumulation_results.csv`` and ``.md``; returns the markdown table."""
+    """The :data:`ACCUMULATION_FILES` in ``out`` (CSV, markdown); returns the markdown table."""
     out = Path(out)
-    write_csv(out / "accumulation_results.csv", rows, ACCUMULATION_COLUMNS)
+    results_csv, results_md = ACCUMULATION_FILES
+    write_csv(out / results_csv, rows, ACCUMULATION_COLUMNS)
     table = markdown_table(rows, ACCUMULATION_TABLE_COLUMNS)
-    atomic_write(out / "accumulation_results.md",
+    atomic_write(out / results_md,
                  f"# {title}\n\nErrors (m) over past-scan points against exact truth; `ms_per_frame`: accumulation "
                  f"with correction, estimator excluded.\n\n{table}\n")
     return table
 
 
-__all__ = ["csv_text", "fmt", "informative_columns", "markdown_table", "sorted_by", "write_accumulation_results", "write_csv",
+__all__ = ["ACCUMULATION_FILES", "EGO_FILES", "csv_text", "fmt", "informative_columns", "markdown_table", "sorted_by",
+           "write_accumulation_results", "write_csv",
            "write_ego_results"]

@@ -42,7 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli import at_least
 from .datasets import vod_files as vf
+from .errors import OptionError
 from .outputs import claim_report, record_report
 
 STATIC_SPEED_MPS = 0.3  # |v_r_compensated| below this counts as static (VoD: ~80 % of points)
@@ -347,7 +349,7 @@ def fidelity(real_dir, out=None, scenarios=("urban", "intersection"), seeds: int
 
     unknown = [s for s in scenarios if s not in PRESETS]
     if unknown:  # before streaming what may be thousands of real scans
-        raise ValueError(f"--scenario: unknown preset {unknown[0]!r}; choose from {', '.join(PRESETS)}")
+        raise OptionError(f"--scenario: unknown preset {unknown[0]!r}; choose from {', '.join(PRESETS)}")
     for path in specs:
         Spec.load(path)  # every problem named before any work
     if out is not None:
@@ -382,8 +384,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario presets to simulate (default: urban intersection; none with --spec)")
     parser.add_argument("--spec", nargs="+", default=[], metavar="FILE",
                         help="spec files to simulate (their own radar unless --radar is given)")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per scenario (default 3)")
-    parser.add_argument("--frames", type=int, default=10, help="scans per sequence, spread over it (default 10)")
+    parser.add_argument("--seeds", type=at_least(1), default=3, help="seeds 0..N-1 per scenario (default 3)")
+    parser.add_argument("--frames", type=at_least(1), default=10,
+                        help="scans per sequence, spread over it (default 10)")
     parser.add_argument("--radar", default=None, metavar="PRESET",
                         help="radar preset (default: vod for the presets, a spec's own radar)")
     parser.add_argument("--out", required=True, help="output folder (fidelity.csv, fidelity.png, fidelity.md)")
@@ -391,16 +394,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    if args.seeds < 1 or args.frames < 1:
-        print(f"radsim fidelity: --seeds and --frames must be >= 1, got {args.seeds}, {args.frames}", file=sys.stderr)
-        return 2
-    try:
-        scenarios = args.scenario if args.scenario is not None else ([] if args.spec else ["urban", "intersection"])
-        report = fidelity(args.real, args.out, scenarios, args.seeds, args.frames, args.radar,
-                          progress=not args.no_progress, specs=args.spec)
-    except (ValueError, OSError) as e:
-        print(f"radsim fidelity: {e}", file=sys.stderr)
-        return 2
+    scenarios = args.scenario if args.scenario is not None else ([] if args.spec else ["urban", "intersection"])
+    report = fidelity(args.real, args.out, scenarios, args.seeds, args.frames, args.radar,
+                      progress=not args.no_progress, specs=args.spec)
     print(report.markdown)
     print(f"wrote {Path(args.out) / 'fidelity.csv'}, fidelity.png, fidelity.md")
     return 0

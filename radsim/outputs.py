@@ -79,7 +79,7 @@ def claim_report(out, names, option: str = "--out") -> None:
 
 
 def record_report(out, names) -> None:
-    """Record ``names`` as radsim's in ``out`` (created if needed), just before they are written, so
+    """Record ``names`` as radsim's in ``out`` (the folder made if needed), just before they are written, so
     that a run stopped while writing can still be rerun into the same folder."""
     from .datasets.vod_files import atomic_write
 
@@ -139,4 +139,5 @@ def staged(final, keep_on_error: bool = False):
     swap_in(tmp, final)
 
 
-__all__ = ["DATASET_MARKERS", "REPORT_RECORD", "check_separate", "claim_report", "record_report", "entries", "refuse_dataset", "staged", "swap_in"]
+__all__ = ["DATASET_MARKERS", "REPORT_RECORD", "check_separate", "claim_report", "entries", "record_report",
+           "refuse_dataset", "staged", "swap_in"]

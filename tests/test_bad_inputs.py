@@ -99,6 +99,8 @@ CASES = [
      "holds an earlier result (ego em-p, dyn none, 3 scans"),
     ("accumulate-other-source", "accumulate --data {notruth} --scans 5 --out {acc}", "holds an accumulation of another tree"),
     ("accumulate-scans-0", "accumulate --data {tree} --scans 0 --out {tmp}/a", "--scans must be >= 1, got 0"),
+    ("fidelity-seeds-0", "fidelity --real {tree} --seeds 0 --out {tmp}/f", "--seeds must be >= 1, got 0"),
+    ("fidelity-scenario", "fidelity --real {tree} --scenario nope --out {tmp}/f", "--scenario: unknown preset 'nope'"),
     ("accumulate-lidar-method", "accumulate --data {nolidar} --ego em-g-lidar --out {tmp}/a",
      "em-g-lidar: {nolidar} has no lidar"),
     ("accumulate-truth-reader", "accumulate --data {notruth} --ego em-oracle --out {tmp}/a",
@@ -169,7 +171,7 @@ def test_at_least_forty_bad_invocations_over_every_command():
     commands = {c[1].split()[0] for c in CASES}
     assert len(CASES) >= 40
     assert commands == {"demo", "generate", "score-ego", "score-accumulation", "accumulate", "train-detector",
-                        "detect", "evaluate-detections"}
+                        "detect", "evaluate-detections", "fidelity"}
 
 
 def test_foreign_trees_are_refused_and_untouched(t, capsys):

@@ -247,8 +247,9 @@ def test_a_report_replaces_its_own_files_never_a_researchers(t, tmp_path, capsys
     assert main(argv) == 0  # radsim's own report ...
     first = {p.name: p.read_bytes() for p in out.iterdir()}
     assert theirs in first and ".radsim-report" in first
-    assert main(argv) == 0  # ... is replaced by a rerun, to the same bytes (ms columns aside)
+    assert main(argv) == 0  # ... is replaced by a rerun (the tables hold timings, so their bytes differ)
     assert sorted(p.name for p in out.iterdir()) == sorted(first)
+    assert (out / ".radsim-report").read_bytes() == first[".radsim-report"]
     capsys.readouterr()
 
 

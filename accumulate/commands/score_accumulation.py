@@ -23,7 +23,7 @@ from radsim.outputs import check_separate, claim_report, record_report
 
 from ..evaluation.accumulation import score_accumulation
 from ..registry import CORRECTORS
-from ..reporting import write_accumulation_results
+from ..reporting import ACCUMULATION_FILES, write_accumulation_results
 from .sources import add_source_arguments, choose_correctors, choose_estimators, load_sequences, needs_lidar, resolve_source
 
 
@@ -36,9 +36,6 @@ def add_arguments(parser) -> None:
                         help=f"'all', names ({', '.join(CORRECTORS)}) or package.module:Class[?key=value]")
     parser.add_argument("--scans", nargs="+", type=at_least(1), default=[5], help="horizon(s) N")
     parser.add_argument("--out", required=True, help="output folder for the tables")
-
-
-ACCUMULATION_FILES = ("accumulation_results.csv", "accumulation_results.md")  # what write_accumulation_results writes
 
 
 def run(args) -> int:

@@ -23,7 +23,7 @@ from radsim.outputs import check_separate, claim_report, record_report
 
 from ..evaluation.ego import score_methods
 from ..registry import ESTIMATORS
-from ..reporting import write_ego_results
+from ..reporting import EGO_FILES, write_ego_results
 from .sources import add_source_arguments, choose_estimators, load_frames, needs_lidar, resolve_source
 
 
@@ -34,9 +34,6 @@ def add_arguments(parser) -> None:
                         help=f"'all', registered names ({', '.join(ESTIMATORS)}) or package.module:Class[?key=value]")
     parser.add_argument("--no-scd", action="store_true", help="skip the lidar Chamfer distance")
     parser.add_argument("--out", required=True, help="output folder for the tables")
-
-
-EGO_FILES = ("ego_results.csv", "ego_frames.csv", "ego_results.md")  # what write_ego_results writes
 
 
 def run(args) -> int:
