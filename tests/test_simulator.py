@@ -359,6 +359,48 @@ def test_footprint_clearance_geometry():
     assert too_close(box(0.0, 0.0, n=3), [through]).tolist() == [True]
 
 
+
+def test_clearance_near_sample_cut_changes_no_decision():
+    """too_close tests the separating axes only where the centres are within sqrt(2) (R_a + R_o +
+    clearance): random rectangles placed up to that distance (where the cut acts: corners facing
+    each other can be closer than the clearance on every axis while the circumcircles are apart),
+    with clearances up to 3 m so that this happens often, get the decision of the four-axis test
+    run at every sample, written out here one rectangle pair at a time."""
+    from radsim.scenario.clearance import Footprints, too_close
+
+    rng = np.random.default_rng(7)
+
+    def random_fp(n, center):
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        axes = np.stack([np.stack([np.cos(yaw), np.sin(yaw)], 1), np.stack([-np.sin(yaw), np.cos(yaw)], 1)], 1)
+        return Footprints(center, axes, rng.uniform(0.2, 2.5, 2))
+
+    def apart(c, axes_a, axes_o, half_a, half_o, clearance):
+        for u in (*axes_a, *axes_o):
+            r_a = sum(half_a[i] * abs(u @ axes_a[i]) for i in range(2))
+            r_o = sum(half_o[i] * abs(u @ axes_o[i]) for i in range(2))
+            if abs(c @ u) > r_a + r_o + clearance:
+                return True
+        return False
+
+    S, decided = 40, []
+    for clearance in rng.uniform(0.3, 3.0, 30):
+        a = random_fp(S, rng.normal(0, 1, (S, 2)))
+        others = []
+        for _ in range(6):
+            half = rng.uniform(0.2, 2.5, 2)
+            reach = np.hypot(*a.half) + np.hypot(*half) + clearance
+            ang = rng.uniform(0, 2 * np.pi, S)
+            dist = reach * rng.uniform(1.0, 1.45, S)  # circumcircles apart, up to past the cut
+            o = random_fp(S, a.center + dist[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1))
+            others.append(Footprints(o.center, o.axes, half))
+        got = too_close(a, others, clearance)
+        want = [not all(apart(o.center[s] - a.center[s], a.axes[s], o.axes[s], a.half, o.half, clearance)
+                        for s in range(S))
+                for o in others]
+        assert got.tolist() == want
+        decided += want
+    assert 0 < sum(decided) < len(decided)  # both outcomes occur
 @pytest.mark.parametrize("name", ["urban", "intersection", "straight"])
 def test_movers_never_overlap(name):
     """No actor's footprint touches the ego's or another actor's, checked at times between the

@@ -45,18 +45,29 @@ def too_close(a: Footprints, others: list[Footprints], clearance: float = CLEARA
     """(K,) bool: whether ``a`` comes within ``clearance`` of each of ``others`` at any sample.
 
     Two rectangles are apart by more than the clearance when, on one of their four axes, the gap
-    between their projections exceeds it (separating axis theorem)."""
+    between their projections exceeds it (separating axis theorem). The test runs only at the
+    samples where the centres are near: one of ``a``'s two orthonormal axes carries at least
+    ``|c| / sqrt(2)`` of the centres' offset ``c``, and each rectangle projects within its
+    circumradius ``R``, so ``|c| > sqrt(2) (R_a + R_o + clearance)`` has a separating axis already
+    (most pairs of a street scene are far apart most of the time)."""
     if not others:
         return np.zeros(0, bool)
     c = np.stack([o.center for o in others]) - a.center  # (K, S, 2)
-    ax = np.stack([o.axes for o in others])  # (K, S, 2, 2)
-    h = np.stack([o.half for o in others])[:, None, :]  # (K, 1, 2)
-    a_axes = np.broadcast_to(a.axes, ax.shape)
-    apart = np.zeros(c.shape[:2], bool)
+    h = np.stack([o.half for o in others])  # (K, 2)
+    reach = np.hypot(*a.half) + np.hypot(h[:, 0], h[:, 1]) + clearance + 1e-6  # margin >> round-off
+    k, s = np.nonzero(np.einsum("ksj,ksj->ks", c, c) <= 2.0 * reach[:, None] ** 2)
+    close = np.zeros(len(others), bool)
+    if not len(k):
+        return close
+    c, h = c[k, s], h[k]  # (N, 2): the near samples only
+    ax = np.stack([o.axes for o in others])[k, s]  # (N, 2, 2) rows: along, across
+    a_axes = a.axes[s]
+    apart = np.zeros(len(k), bool)
     for axes in (a_axes, ax):
-        for k in range(2):
-            u = axes[:, :, k]  # (K, S, 2)
-            r_a = np.abs(np.einsum("ksj,sij->ksi", u, a.axes)) @ a.half
-            r_o = (np.abs(np.einsum("ksj,ksij->ksi", u, ax)) * h).sum(-1)
-            apart |= np.abs(np.einsum("ksj,ksj->ks", c, u)) > r_a + r_o + clearance
-    return ~apart.all(axis=1)
+        for i in range(2):
+            u = axes[:, i]  # (N, 2)
+            r_a = np.abs(np.einsum("nj,nij->ni", u, a_axes)) @ a.half
+            r_o = (np.abs(np.einsum("nj,nij->ni", u, ax)) * h).sum(-1)
+            apart |= np.abs(np.einsum("nj,nj->n", c, u)) > r_a + r_o + clearance
+    close[k[~apart]] = True
+    return close
