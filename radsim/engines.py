@@ -14,7 +14,9 @@ same bytes). ``where`` names the process or Ray node that ran the unit.
 
 * ``local``: ``workers=1`` runs the units here, one after the other; with more, this process is
   one of the workers and ``workers - 1`` are spawned (:func:`radsim.parallel.spawn_pool`), each
-  with one unit at a time. A worker that dies ends the run with an error; rerunning resumes.
+  with one unit at a time, the units dealt out in contiguous lanes (:class:`Lanes`), so that
+  neighbouring units run in the same process. A worker that dies ends the run with an error;
+  rerunning resumes.
 * ``ray``: one Ray task per unit, at most ``window`` in flight (default two per CPU of the cluster),
   spread over the nodes, retried up to ``max_retries`` times when its worker process dies or it
   raises ``OSError`` (a network file system's hiccup); other errors are not retried (they would
@@ -65,10 +67,15 @@ def _where() -> str:
 class LocalEngine:
     """Units in this process (``workers=1``), or in this process and ``workers - 1`` spawned ones.
 
-    With ``workers > 1`` the caller is one of the workers: it takes the next unit itself whenever
-    it has no finished unit to report, while a feeder thread keeps each spawned process busy with
-    one unit at a time. So the caller's imports and the scenes it built for the first pass are not
-    wasted, one process fewer has to start, and no unit waits in a queue behind another at the end.
+    With ``workers > 1`` the units are dealt out in **lanes**: contiguous runs of the items, one
+    per process, this process (the caller) being one of the workers. Each process works through
+    its own lane in order; one whose lane is empty takes the last unit of the longest other lane.
+    Neighbouring units (``radsim generate``'s chunks of one sequence, the sequences a process
+    described in the first pass) so stay in one process, which keeps their simulator and last
+    scans, and only the units taken at the end move. Each spawned process is its own one-process
+    pool with one unit at a time (a feeder thread keeps them busy), so a unit runs where its lane
+    says. The caller's imports and the scenes it built are not wasted, one process fewer has to
+    start, and no unit waits in a queue behind another at the end.
     """
 
     name = "local"
@@ -77,15 +84,15 @@ class LocalEngine:
         if int(workers) != workers or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         self.workers = int(workers)
-        self._pool = None  # the workers - 1 spawned processes, from start() to close()
+        self._pools = []  # one single-process pool per spawned worker, from start() to close()
 
     def start(self) -> None:
         """Spawn the other worker processes now (they import radsim meanwhile, ~0.5 s) rather
         than on the first :meth:`map`."""
-        if self.workers > 1 and self._pool is None:
-            self._pool = spawn_pool(self.workers - 1)
-            for _ in range(self.workers - 1):  # the pool spawns a process per task while none is idle
-                self._pool.submit(os.getpid)
+        if self.workers > 1 and not self._pools:
+            self._pools = [spawn_pool(1) for _ in range(self.workers - 1)]
+            for pool in self._pools:  # a pool spawns its process on the first task
+                pool.submit(_import_simulator)
 
     @property
     def slots(self) -> int:
@@ -102,40 +109,36 @@ class LocalEngine:
         self.close()
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        for pool in self._pools:
+            pool.shutdown(wait=True, cancel_futures=True)
+        self._pools = []
 
     def map(self, fn, items, window: int | None = None):
         """Yield ``(item, fn(item), where)`` for every item, as the units finish (``window`` is
         not used: each spawned process has one unit at a time)."""
-        items = deque(items)
+        items = list(items)
         if self.workers == 1 or len(items) <= 1:
-            while items:
-                item = items.popleft()
+            for item in items:
                 yield item, fn(item), _where()
             return
         self.start()
-        lock, stop, finished = threading.Lock(), threading.Event(), queue.SimpleQueue()
+        lanes = Lanes(items, self.workers)
+        stop, finished = threading.Event(), queue.SimpleQueue()
 
-        def take():
-            with lock:
-                return items.popleft() if items and not stop.is_set() else None
-
-        def feed():  # keeps every spawned process busy; reports each finished unit to the caller
-            pending = {}
+        def feed():  # keeps every spawned process busy with its lane; reports each finished unit
+            pending = {}  # future -> (lane, item)
             try:
                 while True:
-                    while len(pending) < self.workers - 1:
-                        item = take()
-                        if item is None:
-                            break
-                        pending[self._pool.submit(_call_here, fn, item)] = item
+                    busy = {lane for lane, _ in pending.values()}
+                    for lane, pool in enumerate(self._pools, start=1):
+                        item = None if lane in busy or stop.is_set() else lanes.take(lane)
+                        if item is not None:
+                            pending[pool.submit(_call_here, fn, item)] = (lane, item)
                     if not pending:
                         return
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for future in done:
-                        finished.put((pending.pop(future), future))
+                        finished.put((pending.pop(future)[1], future))
             except BaseException as e:  # the pool is broken or shut down: the caller raises it
                 finished.put((None, e))
             finally:
@@ -155,8 +158,8 @@ class LocalEngine:
                         feeding = False
                     else:
                         yield _result(*got)
-                item = take()
-                if item is not None:  # this process's own share
+                item = None if stop.is_set() else lanes.take(0)
+                if item is not None:  # this process's own lane
                     yield item, fn(item), _where()
                     continue
                 if not feeding:
@@ -173,6 +176,27 @@ class LocalEngine:
         finally:
             stop.set()
             feeder.join()
+
+
+class Lanes:
+    """Items dealt into ``n`` contiguous lanes of near-equal length (lane ``k`` holds items
+    ``round(k m / n) .. round((k + 1) m / n) - 1``). :meth:`take` gives a lane's next item in
+    order, or, once it is empty, the last item of the longest other lane (the first such lane on
+    a tie), or None when every lane is empty. Thread-safe."""
+
+    def __init__(self, items, n: int):
+        items = list(items)
+        bounds = [round(k * len(items) / n) for k in range(n + 1)]
+        self._lanes = [deque(items[a:b]) for a, b in zip(bounds, bounds[1:])]
+        self._lock = threading.Lock()
+
+    def take(self, lane: int):
+        with self._lock:
+            own = self._lanes[lane]
+            if own:
+                return own.popleft()
+            longest = max(self._lanes, key=len)
+            return longest.pop() if longest else None
 
 
 def _result(item, future):
@@ -198,6 +222,12 @@ def _take(iterator, n: int) -> list:
         except StopIteration:
             break
     return out
+
+
+def _import_simulator() -> None:
+    """A spawned worker's first task: import the simulator (numpy, scipy, Embree; ~0.5 s) while
+    the caller is busy, rather than on its first unit."""
+    import radsim.simulator  # noqa: F401
 
 
 def _call_here(fn, item):

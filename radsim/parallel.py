@@ -25,7 +25,7 @@ from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
-_CACHE_SIZE = 2  # simulators kept per process: the current sequence and the one before
+_CACHE_SIZE = 4  # simulators kept per process: the sequences of its lane's first pass (radsim generate) and a few more
 _SIMULATORS: OrderedDict = OrderedDict()  # key -> Simulator, most recently used last
 
 

@@ -469,18 +469,21 @@ def test_split_rounds_half_up_and_keeps_one_train_sequence():
 
 def test_default_units_balance_the_slots(tmp_path):
     """No chunk given: one unit per sequence on one slot; on more slots units of
-    max(50, ceil(total / (3 slots))) frames (so about 3 per slot, none under 50)."""
-    spec = dict(scenario="urban", sequences=2, frames=300, seed=0, lidar=False, gap=1, split=[1, 0, 0], options={})
-    meta = {"generator": spec, "spec": {"scenario": {"preset": "urban"}},
-            "sequences": [{"sequence": s, "first_frame": 301 * s, "frames": 300} for s in (0, 1)]}
-    sizes = lambda units: [u.stop - u.start for u in units]  # noqa: E731
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=1)) == [300, 300]
-    # 2 slots: ceil(600 / 6) = 100 frames a unit
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=2)) == [100] * 6
-    # 8 slots: ceil(600 / 24) = 25 -> at least 50 frames a unit
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=8)) == [50] * 12
+    max(50, ceil(total / (6 slots))) frames (so about 6 per slot, none under 50)."""
+    def meta(frames):
+        spec = dict(scenario="urban", sequences=2, frames=frames, seed=0, lidar=False, gap=1, split=[1, 0, 0],
+                    options={})
+        return {"generator": spec, "spec": {"scenario": {"preset": "urban"}},
+                "sequences": [{"sequence": s, "first_frame": (frames + 1) * s, "frames": frames} for s in (0, 1)]}
+
+    sizes = lambda m, **kw: [u.stop - u.start for u in gen.plan_units(tmp_path, m, [None, None], **kw)]  # noqa: E731
+    assert sizes(meta(300), slots=1) == [300, 300]
+    # 2 slots: ceil(1800 / 12) = 150 frames a unit
+    assert sizes(meta(900), slots=2) == [150] * 12
+    # ceil(600 / 12) = 50; 8 slots: ceil(600 / 48) = 13 -> at least 50 frames a unit
+    assert sizes(meta(300), slots=2) == sizes(meta(300), slots=8) == [50] * 12
     # nearly equal chunks: 300 frames in units of about 70 -> 5 units of 60
-    assert sizes(gen.plan_units(tmp_path, meta, [None, None], slots=1, chunk=70)) == [60] * 10
+    assert sizes(meta(300), slots=1, chunk=70) == [60] * 10
 
 
 def test_resume_errors_and_unit_callbacks(tmp_path):

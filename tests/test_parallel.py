@@ -44,18 +44,20 @@ def _empty_cache():
     parallel.clear_simulators()
 
 
-def test_cached_simulator_keeps_the_two_most_recently_used():
-    a, b, c = CountingSpec("a"), CountingSpec("b"), CountingSpec("c")
-    sa = parallel.cached_simulator(a, "a")
-    assert parallel.cached_simulator(a, "a") is sa and CountingSpec.made == 1  # built once per key
-    sb = parallel.cached_simulator(b, "b")
-    assert parallel.cached_simulator(a, "a") is sa  # a is now the most recent: c evicts b
-    parallel.cached_simulator(c, "c")
-    assert CountingSpec.made == 3
-    assert parallel.cached_simulator(a, "a") is sa and CountingSpec.made == 3
-    assert parallel.cached_simulator(b, "b") is not sb and CountingSpec.made == 4  # b was rebuilt
+def test_cached_simulator_keeps_the_most_recently_used():
+    n = parallel._CACHE_SIZE
+    specs = [CountingSpec(f"s{i}") for i in range(n + 1)]
+    first = parallel.cached_simulator(specs[0], "s0")
+    assert parallel.cached_simulator(specs[0], "s0") is first and CountingSpec.made == 1  # built once per key
+    kept = [parallel.cached_simulator(specs[i], f"s{i}") for i in range(1, n)]  # the cache is full
+    assert parallel.cached_simulator(specs[0], "s0") is first  # s0 is now the most recent: the next evicts s1
+    parallel.cached_simulator(specs[n], f"s{n}")
+    assert CountingSpec.made == n + 1
+    assert parallel.cached_simulator(specs[0], "s0") is first and CountingSpec.made == n + 1
+    assert all(parallel.cached_simulator(specs[i], f"s{i}") is kept[i - 1] for i in range(2, n))
+    assert parallel.cached_simulator(specs[1], "s1") is not kept[0] and CountingSpec.made == n + 2  # rebuilt
     parallel.clear_simulators()
-    assert parallel.cached_simulator(a, "a") is not sa and CountingSpec.made == 5
+    assert parallel.cached_simulator(specs[0], "s0") is not first and CountingSpec.made == n + 3
 
 
 def test_frames_come_from_the_workers_in_the_order_asked():
@@ -93,3 +95,19 @@ def test_an_error_in_a_worker_reaches_the_caller_and_the_pool_closes():
     with pytest.raises(IndexError, match="frame -1 out of range"):
         list(parallel.frames_in_workers(StandIn("z"), [0, -1], workers=1, block=16, local_until_ready=False))
     assert multiprocessing.active_children() == []
+
+
+def test_lanes_deal_contiguous_runs_and_take_from_the_longest_at_the_end():
+    """Lane k of m items over n lanes holds round(k m / n) .. round((k + 1) m / n) - 1, taken in
+    order; an empty lane takes the last item of the longest other lane (the first on a tie)."""
+    from radsim.engines import Lanes
+
+    lanes = Lanes(range(10), 3)  # bounds 0, 3, 7, 10
+    assert [lanes.take(0) for _ in range(3)] == [0, 1, 2]
+    assert lanes.take(2) == 7
+    assert lanes.take(0) == 6  # lane 0 is empty: lane 1 (3, 4, 5, 6) is the longest
+    assert lanes.take(0) == 5  # lanes 1 (3, 4, 5) and 2 (8, 9) -> lane 1
+    assert lanes.take(0) == 4  # a tie, lanes 1 (3, 4) and 2 (8, 9): the first
+    assert lanes.take(0) == 9  # lane 2 (8, 9) is the longest now
+    assert [lanes.take(1), lanes.take(1), lanes.take(2)] == [3, 8, None]
+    assert Lanes([], 2).take(1) is None

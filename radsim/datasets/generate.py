@@ -81,7 +81,8 @@ STACKS = (3, 5)
 HISTORY = max(STACKS) - 1  # earlier scans the largest stack needs
 DEFAULT_SPLIT = (0.6, 0.15, 0.25)  # roughly VoD's 5139 / 1296 / 2247 frames
 MIN_UNIT_FRAMES = 50  # a unit's fixed cost (simulator from its spec, the history scans) is ~60 ms
-UNITS_PER_SLOT = 3  # units per worker when sequences are split, so the last ones balance out
+UNITS_PER_SLOT = 6  # units per worker when sequences are split, so the last ones balance out (a lane's
+# consecutive units of one sequence share its simulator and last scans: small units cost little)
 COMMIT_SECONDS = 2.0  # a unit makes its written frames durable and visible at least this often
 
 
