@@ -486,6 +486,25 @@ def test_default_units_balance_the_slots(tmp_path):
     assert sizes(meta(300), slots=1, chunk=70) == [60] * 10
 
 
+def test_runs_never_share_cached_simulators(tmp_path, monkeypatch):
+    """Each generate call names its simulators with its own run token, so a long-lived worker (a
+    Ray cluster's) builds the scenes of a second, identical run again rather than serving them from
+    the first run's cache; within a run, the first pass and the units use the same names."""
+    from radsim import parallel
+
+    keys = []
+    real = parallel.cached_simulator
+    monkeypatch.setattr(parallel, "cached_simulator", lambda spec, key: keys.append(key) or real(spec, key))
+    runs = []
+    for name in ("a", "b"):
+        keys.clear()
+        gen.generate(tmp_path / name, scenario="straight", frames=3, seed=0, lidar=False, progress=False)
+        runs.append(set(keys))
+    assert all(len(k) == 1 for k in runs)  # one sequence: one name for the first pass and the unit
+    assert runs[0] != runs[1]
+    assert tree_bytes(tmp_path / "a") == tree_bytes(tmp_path / "b")
+
+
 def test_resume_errors_and_unit_callbacks(tmp_path):
     """A radsim.json that is not JSON, or not an object, cannot be resumed (named); every unit that
     was written is reported to on_unit with the frames it wrote, a unit already complete with 0.

@@ -157,11 +157,13 @@ def sequence_spec(meta: dict, sequence: int):
                          **spec.simulator_options())
 
 
-def _unit_key(meta: dict, sequence: int) -> str:
-    """Names one sequence's simulator in a worker's cache: the dataset's arguments, its spec and the sequence."""
+def _unit_key(meta: dict, sequence: int, run: str) -> str:
+    """Names one sequence's simulator in a worker's cache: the dataset's arguments, its spec, the
+    sequence and the run (a token of one ``generate`` call: a long-lived worker, e.g. of a Ray
+    cluster, never serves a later run from an earlier run's scenes, so every run pays for its own)."""
     keys = ("sequences", "frames", "seed", "gap", "split")
     digest = hashlib.sha256(json.dumps(meta["spec"], sort_keys=True).encode()).hexdigest()[:16]
-    return json.dumps({**{k: meta["generator"][k] for k in keys}, "spec": digest, "sequence": sequence},
+    return json.dumps({**{k: meta["generator"][k] for k in keys}, "spec": digest, "sequence": sequence, "run": run},
                       sort_keys=True)
 
 
@@ -172,7 +174,7 @@ def _describe_sequence(task) -> tuple[dict, object]:
 
     head, sequence, split = task
     gen = head["generator"]
-    sim = cached_simulator(sequence_spec(head, sequence), _unit_key(head, sequence))
+    sim = cached_simulator(sequence_spec(head, sequence), _unit_key(head, sequence, head["run"]))
     first = sequence * (gen["frames"] + gen["gap"])
     entry = {
         "sequence": sequence, "split": split, "first_frame": first, "last_frame": first + len(sim) - 1,
@@ -195,8 +197,8 @@ def _meta(head: dict, entries: list[dict]) -> dict:
 def build_meta(head: dict, engine=None) -> tuple[dict, list]:
     """The ``radsim.json`` content (JSON-able; floats round-trip exactly through ``json``) and each
     sequence's simulator spec with its scene built (sent with the units, so that they do not build
-    it again). ``head``: ``{"generator": the arguments, "spec": the resolved spec}``. The sequences
-    are described on ``engine`` (default: here), in parallel."""
+    it again). ``head``: ``{"generator": the arguments, "spec": the resolved spec, "run": the run's
+    token}``. The sequences are described on ``engine`` (default: here), in parallel."""
     from ..engines import LocalEngine
 
     gen = head["generator"]
@@ -297,10 +299,12 @@ class UnitResult:
     written: int  # frames written (the others were already complete)
 
 
-def plan_units(out: Path, meta: dict, specs: list, slots: int, chunk: int | None = None) -> list[WorkUnit]:
+def plan_units(out: Path, meta: dict, specs: list, slots: int, chunk: int | None = None,
+               run: str = "") -> list[WorkUnit]:
     """The units of frames still to write. Each sequence is cut into chunks of about ``chunk``
     frames (default: one unit per sequence on one slot, else enough units for
-    :data:`UNITS_PER_SLOT` per slot, each at least :data:`MIN_UNIT_FRAMES` frames)."""
+    :data:`UNITS_PER_SLOT` per slot, each at least :data:`MIN_UNIT_FRAMES` frames); ``run``: the
+    run's token for the simulator caches (:func:`_unit_key`)."""
     total = sum(s["frames"] for s in meta["sequences"])
     if chunk is None:
         chunk = total if slots <= 1 else max(MIN_UNIT_FRAMES, math.ceil(total / (UNITS_PER_SLOT * slots)))
@@ -312,7 +316,7 @@ def plan_units(out: Path, meta: dict, specs: list, slots: int, chunk: int | None
         n = s["frames"]
         pieces = max(1, math.ceil(n / chunk))
         bounds = [round(k * n / pieces) for k in range(pieces + 1)]  # nearly equal chunks
-        key = _unit_key(meta, s["sequence"])
+        key = _unit_key(meta, s["sequence"], run)
         for a, b in zip(bounds, bounds[1:]):
             done = all(frame_id(s["first_frame"] + j) + suffix in names[folder]
                        for j in range(a, b) for folder, suffix in folders)
@@ -519,12 +523,13 @@ def generate(out, scenario: str | None = None, sequences: int = 1, frames: int =
         # the first pass, on the engine's workers when it has several (a cluster describes thousands of
         # sequences in parallel; locally this process describes while the others import radsim, then
         # they share the rest), else here
+        head["run"] = os.urandom(8).hex()  # names this run's simulators in the workers' caches (not the bytes)
         meta, specs = build_meta(head, runner if runner.slots > 1 else None)
         out.mkdir(parents=True, exist_ok=True)
         _write_or_check_meta(out, meta)
         _remove_stale_temp_files(out)
         _write_image_sets(out, meta)
-        units = plan_units(out, meta, specs, runner.slots, chunk)
+        units = plan_units(out, meta, specs, runner.slots, chunk, head["run"])
         total = sum(s["frames"] for s in meta["sequences"])
         with progress_bar(total=total, initial=total - sum(u.frames for u in units), unit="frame",
                           desc=f"radsim generate {out.name}", quiet=not progress) as bar:
@@ -591,7 +596,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ray only: 'local' (default, a fresh instance), 'auto' (the cluster of `ray start`), "
                              "HOST:PORT or ray://HOST:PORT")
     parser.add_argument("--chunk", type=at_least(1), default=None,
-                        help="frames per work unit (default: whole sequences on one worker, else about 3 units per worker)")
+                        help="frames per work unit (default: whole sequences on one worker, else about 6 units per worker)")
     parser.add_argument("--no-lidar", action="store_true", help="skip the lidar (much faster; no lidar/velodyne)")
     parser.add_argument("--odometry", default=None, choices=("default", "none"),
                         help="odometry noise preset ('none': exact poses) (default: the spec's, default)")
