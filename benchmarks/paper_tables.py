@@ -57,16 +57,18 @@ CONFIG = {
     "radar": "vod",  # radar preset
     "lidar": True,  # needed by em-g-lidar / em-mg-lidar and by sCD
     "ego_methods": ["em-p", "em-g-lidar", "em-mg-lidar", "em-g-radar", "em-vrr", "em-vrr-angle",
-                    "em-so", "em-kf", "em-dicp", "em-oracle"],  # em-dicp: ours, not in the paper
+                    "em-so", "em-kf", "em-dicp", "em-pcac", "em-oracle"],  # em-dicp: ours, not in the paper
     "scans": 5,  # Tables 1 and 3
     "horizons": [1, 3, 5, 8, 10],  # Table 2
     "table2_dyn": ["none", "dyn-gt"],  # with em-p
-    "table3_dyn": ["none", "dyn-gt", "dyn-vrr", "dyn-vkf", "dyn-oracle"],
+    "table3_dyn": ["none", "dyn-gt", "dyn-vrr", "dyn-vkf", "dyn-pcac", "dyn-oracle"],
     "table3_ego": ["em-p", "em-oracle"],
     "stamps_diagnostic": True,  # em-p again with the radar's capture stamps exposed
 }
 
 EXPOSED = "em-p (stamps exposed)"
+LEARNED = ("the shipped checkpoint, trained with exact supervision on other seeds of the same two scenarios "
+           "(`benchmarks/train_pcac.py`; [pcac.md](pcac.md) has its variants and metrics)")
 ORACLE = ("em-oracle", "dyn-oracle")
 T1_COLUMNS = ("method", "estimated", "frames", "scd_mean_m", "rpe_trans_median_m", "rpe_trans_mean_m",
               "rpe_rot_median_deg", "rpe_rot_mean_deg", "static_err_median_m", "dynamic_err_median_m",
@@ -323,6 +325,10 @@ def _timing_finding(t1, t2, t3, config):
     if d is not None and isinstance(d["estimated"], int):
         text += (f" em-dicp (ours, not in the paper), which fits the scan interval from the radar data, gets "
                  f"{d['rpe_trans_median_m']:.3f} m (static error {d['static_err_median_m']:.3f} m) without stamps.")
+    c = by.get("em-pcac")
+    if c is not None and isinstance(c["estimated"], int):
+        text += (f" em-pcac (learned, PCAc-style; its ego head fits each scan's interval too) gets "
+                 f"{c['rpe_trans_median_m']:.3f} m (static error {c['static_err_median_m']:.3f} m): {LEARNED}.")
     st = [(r["scans"], r["static_err_median_m"]) for r in t2 if (r["ego"], r["dyn"]) == ("em-p", "none") and r["scans"] > 1]
     if len(st) >= 2:
         text += (f" The static error does not grow with the horizon ({', '.join(f'{v:.2f}' for _, v in st)} m at "
@@ -364,6 +370,11 @@ def _corrector_finding(t1, t2, t3, config):
             f"{rows['none']['dynamic_err_median_m']:.2f} m)." if best is min(real, key=lambda r: r["dynamic_err_median_m"])
             else f"**Correctors ({ego}, {config['scans']} scans).** Fewest tails: {best['dyn']} "
                  f"({best['tail_fraction']:.2f}; none: {rows['none']['tail_fraction']:.2f}).")
+    hand = [r for r in real if r["dyn"] != "dyn-pcac"]
+    if best["dyn"] == "dyn-pcac" and hand:
+        best = min(hand, key=lambda r: r["tail_fraction"])
+        text += (f" dyn-pcac is learned: {LEARNED}. Of the hand-made correctors {best['dyn']} has the fewest "
+                 f"tails ({best['tail_fraction']:.2f}, {best['dynamic_err_median_m']:.2f} m median).")
     if best["dyn"] == "dyn-vkf" and "dyn-gt" in rows:
         text += (f" It keeps a track's velocity when its object leaves the labelled view (tails on such points "
                  f"{best['tail_unlabelled']:.2f}, dyn-gt {rows['dyn-gt']['tail_unlabelled']:.2f}).")

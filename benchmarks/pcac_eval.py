@@ -330,9 +330,8 @@ def main(argv=None) -> int:
     from accumulate.pcac.inference import DEFAULT_CHECKPOINT, load_checkpoint
 
     _, meta = load_checkpoint(DEFAULT_CHECKPOINT)
-    config = {**pt.CONFIG, "ego_methods": pt.CONFIG["ego_methods"] + ["em-pcac"],
-              "table3_dyn": pt.CONFIG["table3_dyn"] + ["dyn-pcac"], "table3_ego": ["em-p", "em-pcac", "em-oracle"],
-              **({"frames": args.frames} if args.frames else {})}
+    # paper_tables' benchmark (its Tables 1 and 3 hold em-pcac and dyn-pcac), Table 3 also with em-pcac's ego
+    config = {**pt.CONFIG, "table3_ego": ["em-p", "em-pcac", "em-oracle"], **({"frames": args.frames} if args.frames else {})}
     mach = {"cpu": cpu_model(), "load": load_average()}
     t0 = time.perf_counter()
     seqs, info = pt.simulate(config)
