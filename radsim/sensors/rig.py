@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scipy.spatial.transform import Rotation
 
 from ..config import Config, ConfigError, finite, require, require_matrix
 from ..frame import Calibration
@@ -87,6 +86,8 @@ class Mounting(Config):
         R = np.asarray(T_ego_sensor)[:3, :3]
         if sensor == "camera":
             R = R @ R_EGO_CAMERA_LEVEL.T
+        from scipy.spatial.transform import Rotation  # here: importing scipy.spatial costs 0.2-0.8 s
+
         yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX", degrees=True)
         x, y, z = (float(v) for v in np.asarray(T_ego_sensor)[:3, 3])
         return cls(x, y, z, float(roll), float(pitch), float(yaw))
