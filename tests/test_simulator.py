@@ -362,18 +362,21 @@ def test_footprint_clearance_geometry():
 
 def test_clearance_near_sample_cut_changes_no_decision():
     """too_close tests the separating axes only where the centres are within sqrt(2) (R_a + R_o +
-    clearance): random rectangles placed up to that distance (where the cut acts: corners facing
-    each other can be closer than the clearance on every axis while the circumcircles are apart),
-    with clearances up to 3 m so that this happens often, get the decision of the four-axis test
-    run at every sample, written out here one rectangle pair at a time."""
+    clearance): random rectangles (every other one long and thin) placed from overlapping to past
+    that distance (near the cut, corners facing each other can be closer than the clearance on
+    every axis while the circumcircles are apart; clearances up to 3 m make that common) get the
+    decision of the four-axis test run at every sample, written out here one pair at a time."""
     from radsim.scenario.clearance import Footprints, too_close
 
     rng = np.random.default_rng(7)
 
+    def random_half():  # every other one long and thin, either way round (the circumradius is then ~ the long half)
+        return rng.uniform(0.2, 2.5, 2) if rng.random() < 0.5 else rng.permutation([0.2, 2.5]) * rng.uniform(0.8, 1.2, 2)
+
     def random_fp(n, center):
         yaw = rng.uniform(-np.pi, np.pi, n)
         axes = np.stack([np.stack([np.cos(yaw), np.sin(yaw)], 1), np.stack([-np.sin(yaw), np.cos(yaw)], 1)], 1)
-        return Footprints(center, axes, rng.uniform(0.2, 2.5, 2))
+        return Footprints(center, axes, random_half())
 
     def apart(c, axes_a, axes_o, half_a, half_o, clearance):
         for u in (*axes_a, *axes_o):
@@ -383,15 +386,15 @@ def test_clearance_near_sample_cut_changes_no_decision():
                 return True
         return False
 
-    S, decided = 40, []
+    S, decided = 3, []  # few samples a pair, many pairs: each decision rests on a few samples
     for clearance in rng.uniform(0.3, 3.0, 30):
         a = random_fp(S, rng.normal(0, 1, (S, 2)))
         others = []
-        for _ in range(6):
-            half = rng.uniform(0.2, 2.5, 2)
+        for _ in range(40):
+            half = random_half()
             reach = np.hypot(*a.half) + np.hypot(*half) + clearance
             ang = rng.uniform(0, 2 * np.pi, S)
-            dist = reach * rng.uniform(1.0, 1.45, S)  # circumcircles apart, up to past the cut
+            dist = reach * rng.uniform(0.7, 1.45, S)  # from overlapping circumcircles to past the cut
             o = random_fp(S, a.center + dist[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1))
             others.append(Footprints(o.center, o.axes, half))
         got = too_close(a, others, clearance)
