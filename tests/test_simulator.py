@@ -360,6 +360,31 @@ def test_footprint_clearance_geometry():
 
 
 
+def test_ego_footprint_is_the_rendered_ego_box_and_samples_are_fine_enough():
+    """The builder's ego footprint is the car render.ego_footprint_box draws (4.5 x 1.8 m, centre
+    wheelbase + front overhang - length / 2 = 1.35 m ahead of the rear axle), on unit axes along and
+    across the heading; and the check's time step lets two movers closing at 60 m/s move at most
+    3 m between samples, less than a car's length."""
+    from radsim.render import ego_footprint_box
+    from radsim.scenario.clearance import (EGO_CENTER_AHEAD_M, EGO_LENGTH_M, EGO_WIDTH_M, SAMPLE_S,
+                                           footprints)
+
+    sc = make_scenario("intersection", 0)  # turns: the heading changes
+    t = np.linspace(0.0, sc.duration, 50)
+    fp = footprints(sc.ego, t, EGO_LENGTH_M, EGO_WIDTH_M, EGO_CENTER_AHEAD_M)
+    x, y, length, width, _ = ego_footprint_box(np.eye(4))
+    assert (length, width, y) == (EGO_LENGTH_M, EGO_WIDTH_M, 0.0) and x == pytest.approx(EGO_CENTER_AHEAD_M, abs=1e-12)
+    assert fp.half.tolist() == [length / 2, width / 2]
+    T = sc.ego.state(t).T_world_body
+    heading = T[:, :2, 0] / np.linalg.norm(T[:, :2, 0], axis=1, keepdims=True)
+    np.testing.assert_allclose(fp.center, T[:, :2, 3] + x * heading, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("sij,skj->sik", fp.axes, fp.axes), np.broadcast_to(np.eye(2), (50, 2, 2)),
+                               atol=1e-12)
+    np.testing.assert_allclose(fp.axes[:, 0], heading, atol=1e-12)
+    assert np.ptp(np.arctan2(heading[:, 1], heading[:, 0])) > 0.5  # the drive turns
+    assert 60.0 * SAMPLE_S <= 3.0 < EGO_LENGTH_M
+
+
 def test_clearance_near_sample_cut_changes_no_decision():
     """too_close tests the separating axes only where the centres are within sqrt(2) (R_a + R_o +
     clearance): random rectangles (every other one long and thin) placed from overlapping to past
