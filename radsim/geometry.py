@@ -81,6 +81,11 @@ def T_from_xyz_rpy(xyz, rpy) -> np.ndarray:
     return make_T(R, xyz)
 
 
+def rpy_from_R(R: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad) of rotations ``(..., 3, 3)``: the inverse of :func:`T_from_xyz_rpy`'s rotation."""
+    return _transform().Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_euler("ZYX")[..., ::-1]
+
+
 def T_from_vec6(vec: np.ndarray) -> np.ndarray:
     """``[tx, ty, tz, rx, ry, rz]`` (translation, rotation vector) -> 4x4."""
     vec = np.asarray(vec, dtype=np.float64)

@@ -454,3 +454,17 @@ def test_the_corner_radar_example_looks_to_the_right():
     assert not sim.lidar_enabled and sim.radar_model.config.az_fov_deg == 75.0
     yaw = math.degrees(math.atan2(sim.rig.T_ego_radar[1, 0], sim.rig.T_ego_radar[0, 0]))
     assert yaw == pytest.approx(-45.0, abs=1e-9)
+
+
+def test_mountings_read_back_from_the_rig_give_its_transforms():
+    """rpy_from_R inverts T_from_xyz_rpy's rotation, so a rig's mountings (what spec show prints and
+    mounted() starts from) rebuild each sensor's T_ego_sensor to round-off, the camera's tilt included."""
+    from radsim.geometry import T_from_xyz_rpy, rpy_from_R
+    from radsim.sensors.rig import SensorRig
+
+    rng = np.random.default_rng(3)
+    rpy = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], (200, 3))
+    np.testing.assert_allclose(rpy_from_R(T_from_xyz_rpy(np.zeros(3), rpy)[..., :3, :3]), rpy, atol=1e-12)
+    rig = SensorRig()
+    for sensor in ("radar", "lidar", "camera"):
+        np.testing.assert_allclose(rig.mounting(sensor).T(sensor), rig.T_ego(sensor), atol=1e-12)

@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 from ..config import Config, ConfigError, finite, require, require_matrix
 from ..frame import Calibration
-from ..geometry import T_from_xyz_rpy, inv_T, make_T
+from ..geometry import T_from_xyz_rpy, inv_T, make_T, rpy_from_R
 
 # VoD calib files, line 6 (Tr_velo_to_cam) of lidar/ and radar/ calib, frame 00549.
 VOD_T_CAMERA_LIDAR = make_T(
@@ -86,9 +85,7 @@ class Mounting(Config):
         R = np.asarray(T_ego_sensor)[:3, :3]
         if sensor == "camera":
             R = R @ R_EGO_CAMERA_LEVEL.T
-        from scipy.spatial.transform import Rotation  # here: importing scipy.spatial costs 0.2-0.8 s
-
-        yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX", degrees=True)
+        roll, pitch, yaw = np.degrees(rpy_from_R(R))
         x, y, z = (float(v) for v in np.asarray(T_ego_sensor)[:3, 3])
         return cls(x, y, z, float(roll), float(pitch), float(yaw))
 
